@@ -1,0 +1,123 @@
+"""Plant plug-ins and the one-line errors for bad plant input (files, --plant, --plant-args)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import ROOT
+
+
+class LinearTank:
+    """A plug-in the code has never seen: a rigid tank with linear valve flows."""
+
+    def __init__(self, supply_kpa=100.0, tau_s=0.2):
+        self.supply, self.tau = supply_kpa, tau_s
+        self.p = 0.0
+
+    def reset(self, p0_kpa):
+        self.p = p0_kpa
+
+    def step(self, dt_s, charge, discharge):
+        if charge:
+            self.p += dt_s / self.tau * (self.supply - self.p)
+        if discharge:
+            self.p -= dt_s / self.tau * self.p
+        return self.p
+
+
+class NoStep:
+    def reset(self, p0_kpa):
+        pass
+
+
+def run(*args):
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_plugin_through_characterize():
+    r = run("-m", "sim.characterize", "--plant", "tests/test_plugin.py:LinearTank",
+            "--plant-args", '{"tau_s": 0.1}', "--json")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    # A first-order tank rises 10-90 % in tau * ln 9.
+    assert rep["rise_10_90_s"] == pytest.approx(0.1 * 2.197, rel=0.05)
+    assert rep["table_i_kpa"]["inflation"] == pytest.approx(100 * (1 - 2.718281828 ** -0.2), rel=0.05)
+
+
+def test_plugin_by_module_name():
+    r = run("-m", "sim.characterize", "--plant", "sim.plant:Plant", "--plant-args", '{"orifice_mm": 0.6}', "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["table_i_kpa"]["inflation"] > 5
+
+
+def one_line_error(r, *needles):
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(
+    "spec,needle",
+    [
+        ("no/such/file.py:Plant", "no such file"),
+        ("nosuchmodule_xyz:Plant", "cannot import"),
+        ("tests/test_plugin.py:Missing", "no attribute 'Missing'"),
+        ("tests/test_plugin.py:NoStep", "lacks step()"),
+        ("justaname", "expected path/file.py:Class"),
+    ],
+)
+def test_bad_plant_spec(spec, needle):
+    one_line_error(run("-m", "sim.characterize", "--plant", spec), needle)
+
+
+@pytest.mark.parametrize(
+    "args,needles",
+    [
+        ('{"supply_kpaa": 70}', ["unknown key 'supply_kpaa'"]),
+        ('{"dead_volume_ml": -1}', ["'dead_volume_ml'", "> 0"]),
+        ('{"piston_mass_g": 0}', ["'piston_mass_g'"]),
+        ('{"orifice_mm": 0}', ["orifice"]),
+        ('{"seed": "x"}', ["'seed'", "number"]),
+        ('{"supply_kpa": 70', ["unparsable JSON"]),
+        ("[1, 2]", ["JSON object"]),
+    ],
+)
+def test_bad_plant_args(args, needles):
+    one_line_error(run("-m", "sim.characterize", "--plant-args", args), *needles)
+
+
+def edited_plant_file(tmp_path, old, new):
+    text = (ROOT / "sim/plants/paper-0.9.toml").read_text()
+    assert old in text
+    path = tmp_path / "rig.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    "old,new,needles",
+    [
+        ("dead_volume_ml = 22.0", "", ["missing key 'dead_volume_ml'"]),
+        ("seed = 1", "seed = 1\nwobble = 3", ["unknown key 'wobble'"]),
+        ("dead_volume_ml = 22.0", "dead_volume_ml = -22.0", ["'dead_volume_ml'", "> 0"]),
+        ("orifice_mm = 0.9", "orifice_mm = 0.0", ["'orifice_mm'"]),
+        ("piston_mass_g = 50.0", "piston_mass_g = -5", ["'piston_mass_g'"]),
+        ("supply_kpa = 100.0", "supply_kpa = 1OO", ["unparsable TOML"]),
+        ("supply_kpa = 100.0", 'supply_kpa = "lots"', ["'supply_kpa'", "number"]),
+    ],
+)
+def test_bad_plant_file(tmp_path, old, new, needles):
+    path = edited_plant_file(tmp_path, old, new)
+    r = run("-m", "sim.characterize", "--plant-args", json.dumps({"file": str(path)}))
+    one_line_error(r, str(path), *needles)
+
+
+def test_own_plant_file_loads(tmp_path):
+    path = edited_plant_file(tmp_path, "orifice_mm = 0.9", "orifice_mm = 0.8")
+    r = run("-m", "sim.characterize", "--plant-args", json.dumps({"file": str(path)}), "--json")
+    assert r.returncode == 0, r.stderr
+    assert 8 < json.loads(r.stdout)["table_i_kpa"]["inflation"] < 14.05

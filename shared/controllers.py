@@ -1,0 +1,54 @@
+# The controllers behind one interface, built from a plain config dict of integers:
+#     ctl = make(name, cfg, lut)        ctl.update(now_us, p_pa, ref_pa) -> valve bits
+# Board firmware, the simulator and the replay tool all build controllers here, so the same
+# config gives the same controller on every interpreter.
+
+from shared.hysteresis import Hysteresis
+from shared.inverse import PERIOD_US, Inverse
+from shared.safety import Safety
+from shared.valves import CLOSED
+
+NAMES = ("off", "hysteresis", "inverse")
+DEFAULTS = {
+    "max_pa": 70000,  # ceiling: above it the controller vents
+    "min_pa": -5000,  # floor: below it both valves stay closed
+    "max_on_us": 8000000,  # hard cap on any one opening
+    "period_us": PERIOD_US,
+    "band_infl_pa": 14420,
+    "band_defl_pa": 6560,
+}
+
+
+class Off:
+    # Valves closed; the safety ceiling still vents.
+    def __init__(self, safety):
+        self.safety = safety
+
+    def reset(self):
+        pass
+
+    def update(self, now_us, p_pa, ref_pa):
+        return self.safety.limit(now_us, p_pa, CLOSED)
+
+
+def config(overrides=None):
+    cfg = dict(DEFAULTS)
+    if overrides:
+        for k in overrides:
+            if k not in DEFAULTS:
+                raise ValueError("unknown controller setting '%s'" % k)
+            cfg[k] = int(overrides[k])
+    return cfg
+
+
+def make(name, cfg, lut=None):
+    safety = Safety(cfg["max_pa"], cfg["min_pa"], cfg["max_on_us"])
+    if name == "off":
+        return Off(safety)
+    if name == "hysteresis":
+        return Hysteresis(cfg["band_infl_pa"], cfg["band_defl_pa"], safety)
+    if name == "inverse":
+        if lut is None:
+            raise ValueError("the inverse controller needs a LUT")
+        return Inverse(lut, safety, cfg["period_us"])
+    raise ValueError("unknown controller '%s' (choose from %s)" % (name, ", ".join(NAMES)))

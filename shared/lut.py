@@ -1,0 +1,91 @@
+# Integer lookup of the inverted tables: on-time from (pressure, pressure error).
+#
+# Bilinear interpolation over the uniform (pressure, |error|) grid, in two stages (along
+# pressure, then along error).  Rounding rule: every stage rounds half up,
+#     lerp(a, b, f, d) = a + ((b - a) * f + d // 2) // d
+# so the result is within 1 table unit of exact bilinear interpolation.  The header limits
+# (|b - a| <= 65535, 0 <= f <= d <= 16383) keep each product below 2**30, the small-int range
+# of a 32-bit board.  Inputs are Pa and must lie within +-2**29.
+# Errors below the dead-zone curve give 0 (no pulse can make that change); outside the grid the
+# inputs saturate at its edges and the result never exceeds the table's t_max.
+
+from shared.blob import parse
+
+
+class Lut:
+    def __init__(self, data):
+        self.header, self.infl, self.defl = parse(data)
+        self.unit_us = self.header["time_unit_us"]
+        self.settle_us = self.header["settle_ms"] * 1000
+        self.max_on_us = max(self.infl.t_max, self.defl.t_max) * self.unit_us
+        self._i = 0  # last _locate: pressure row and remainder in Pa (scratch, overwritten)
+        self._fp = 0
+
+    def _locate(self, t, p_pa):
+        dp = t.dp_pa
+        u = p_pa - t.p0_pa
+        if u <= 0:
+            self._i = 0
+            self._fp = 0
+            return
+        i = u // dp
+        if i >= t.np - 1:
+            self._i = t.np - 2
+            self._fp = dp
+        else:
+            self._i = i
+            self._fp = u - i * dp
+
+    def _zone(self, t):
+        buf = t.buf
+        o = t.dz_off + 2 * self._i
+        z0 = buf[o] | (buf[o + 1] << 8)
+        z1 = buf[o + 2] | (buf[o + 3] << 8)
+        dp = t.dp_pa
+        return z0 + ((z1 - z0) * self._fp + (dp >> 1)) // dp
+
+    def resolution_pa(self, p_pa, err_pa):
+        # Smallest change a pulse of the valve that err_pa calls for can make at p_pa.
+        t = self.infl if err_pa >= 0 else self.defl
+        self._locate(t, p_pa)
+        return self._zone(t)
+
+    def on_time_us(self, p_pa, err_pa):
+        if err_pa > 0:
+            t = self.infl
+            e = err_pa
+        elif err_pa < 0:
+            t = self.defl
+            e = -err_pa
+        else:
+            return 0
+        self._locate(t, p_pa)
+        if e < self._zone(t):
+            return 0
+        de = t.de_pa
+        v = e - t.e0_pa
+        if v <= 0:
+            j = 0
+            fe = 0
+        else:
+            j = v // de
+            if j >= t.ne - 1:
+                j = t.ne - 2
+                fe = de
+            else:
+                fe = v - j * de
+        buf = t.buf
+        dp = t.dp_pa
+        fp = self._fp
+        o = t.table_off + 2 * (self._i * t.ne + j)
+        c00 = buf[o] | (buf[o + 1] << 8)
+        c01 = buf[o + 2] | (buf[o + 3] << 8)
+        o += 2 * t.ne
+        c10 = buf[o] | (buf[o + 1] << 8)
+        c11 = buf[o + 2] | (buf[o + 3] << 8)
+        a = c00 + ((c10 - c00) * fp + (dp >> 1)) // dp
+        b = c01 + ((c11 - c01) * fp + (dp >> 1)) // dp
+        c = a + ((b - a) * fe + (de >> 1)) // de
+        if c > t.t_max:
+            c = t.t_max
+        return c * self.unit_us

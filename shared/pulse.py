@@ -1,0 +1,63 @@
+# Pulse timer: one timed valve pulse, then a settle wait, as a polled state machine.
+#   IDLE --start()--> PULSE (valve open until deadline) --> SETTLE (until deadline) --> IDLE
+# update(now_us) returns the valve bits to drive (CHARGE, DISCHARGE or 0).  Deadlines are
+# ticks_add values compared only with ticks_diff, so tick wrap-around is harmless.
+
+from shared.compat import const, ticks_add, ticks_diff
+from shared.valves import CHARGE, DISCHARGE
+
+IDLE = const(0)
+PULSE = const(1)
+SETTLE = const(2)
+
+
+class PulseTimer:
+    def __init__(self, max_on_us):
+        self.max_on_us = max_on_us  # hard cap on any pulse
+        self.state = IDLE
+        self.valve = 0  # CHARGE or DISCHARGE while a pulse is on, else 0
+        self.deadline = 0  # end of the pulse, then end of the settle wait (ticks)
+        self.settle_us = 0
+        self.started = 0  # tick the current pulse began
+        self.on_us = 0  # length of the current (or last) pulse, after the cap
+
+    def start(self, now_us, valve, on_us, settle_us):
+        # Begin a pulse now; replaces whatever was running.  Returns the capped on-time.
+        if (valve != CHARGE and valve != DISCHARGE) or on_us <= 0:
+            self.abort()
+            return 0
+        if on_us > self.max_on_us:
+            on_us = self.max_on_us
+        self.valve = valve
+        self.on_us = on_us
+        self.started = now_us
+        self.deadline = ticks_add(now_us, on_us)
+        self.settle_us = settle_us
+        self.state = PULSE
+        return on_us
+
+    def abort(self):
+        self.state = IDLE
+        self.valve = 0
+
+    def settle(self, now_us, settle_us):
+        # Close now and wait settle_us before reporting IDLE (a pulse cut short still relaxes).
+        self.valve = 0
+        self.state = SETTLE
+        self.deadline = ticks_add(now_us, settle_us)
+
+    def update(self, now_us):
+        if self.state == PULSE and ticks_diff(now_us, self.deadline) >= 0:
+            self.valve = 0
+            self.state = SETTLE
+            self.deadline = ticks_add(self.deadline, self.settle_us)
+        if self.state == SETTLE and ticks_diff(now_us, self.deadline) >= 0:
+            self.state = IDLE
+        return self.valve
+
+    def remaining_us(self, now_us):
+        # Time to the next transition (0 when idle): lets a board sleep exactly that long.
+        if self.state == IDLE:
+            return 0
+        r = ticks_diff(self.deadline, now_us)
+        return r if r > 0 else 0

@@ -1,0 +1,85 @@
+# Blobs and helpers for the core cases.  Runs on CPython, the unix port and the WebAssembly port.
+
+import struct
+from binascii import crc32
+
+from shared.blob import HEADER_SIZE, MAX_STEP_PA, MAX_UNIT_US, build
+from shared.valves import CHARGE, DISCHARGE
+
+# A plausible grid: 12 pressures (0..55 kPa), 51 errors (0.5..50.5 kPa), 100 us units.
+P0, DP, NP = 0, 5000, 12
+E0, DE, NE = 500, 1000, 51
+UNIT_US = 100
+SETTLE_MS = 1500
+
+
+def synthetic_cells(np_, ne, slow):
+    # On-time grows with error and with pressure (less flow near the supply): monotone.
+    cells = []
+    for i in range(np_):
+        for j in range(ne):
+            cells.append(200 + j * (41 + slow * i))
+    return cells
+
+
+def synthetic_dz(np_, base):
+    return [base + 60 * i for i in range(np_)]
+
+
+def synthetic_blob(settle_ms=SETTLE_MS):
+    infl = (CHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 3), synthetic_dz(NP, 600))
+    defl = (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 1), synthetic_dz(NP, 400))
+    return build([infl, defl], UNIT_US, settle_ms, "plant=synthetic\norifice_mm=0.9")
+
+
+def worst_case_blob():
+    # Every limit the header allows at once: largest steps and unit, cells swinging 0..65535.
+    cells = [0 if (i + j) % 2 else 65535 for i in range(4) for j in range(4)]
+    dz = [0, 0, 0, 0]
+    infl = (CHARGE, -(1 << 20), MAX_STEP_PA, 0, MAX_STEP_PA, 65535, cells, dz)
+    defl = (DISCHARGE, -(1 << 20), MAX_STEP_PA, 0, MAX_STEP_PA, 65535, cells, dz)
+    return build([infl, defl], MAX_UNIT_US, 65535, "")
+
+
+def patched(blob, offset, fmt, value):
+    # Overwrite one field and re-seal the CRC, so only that field is wrong.
+    b = bytearray(blob)
+    struct.pack_into(fmt, b, offset, value)
+    struct.pack_into("<I", b, len(b) - 4, crc32(b[:-4]) & 0xFFFFFFFF)
+    return bytes(b)
+
+
+INFL_DESC = HEADER_SIZE  # offset of the inflation table descriptor
+
+
+def raises(exc, fn, *args):
+    # The exception raised (for message checks); fails when fn returns normally.
+    try:
+        fn(*args)
+    except exc as e:
+        return e
+    raise AssertionError("%s not raised" % exc.__name__)
+
+
+class Lcg:
+    # A tiny deterministic generator whose products stay small ints on a 32-bit port.
+    def __init__(self, seed=1):
+        self.x = seed
+
+    def below(self, n):
+        self.x = (self.x * 75 + 74) % 65537
+        return self.x % n
+
+
+def locked(fn):
+    # Call fn() with the heap locked where the interpreter can (MicroPython); a MemoryError then
+    # means fn allocated.  On CPython it just calls fn().  Build fn (a lambda) before the lock.
+    try:
+        from micropython import heap_lock, heap_unlock
+    except ImportError:
+        return fn()
+    heap_lock()
+    try:
+        return fn()
+    finally:
+        heap_unlock()

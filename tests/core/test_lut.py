@@ -1,0 +1,126 @@
+# Blob parsing and the integer lookup.  Same cases on CPython, the unix port and WebAssembly.
+
+from shared.blob import BlobError, meta_dict, parse
+from shared.lut import Lut
+from tests.core.fixtures import (DE, DP, E0, INFL_DESC, NE, NP, P0, UNIT_US, patched, raises,
+                                 synthetic_blob, synthetic_cells)
+
+
+def test_header_round_trip():
+    header, infl, defl = parse(synthetic_blob())
+    assert header["version"] == (1, 0)
+    assert header["time_unit_us"] == UNIT_US and header["settle_ms"] == 1500
+    assert meta_dict(header["meta"]) == {"plant": "synthetic", "orifice_mm": "0.9"}
+    assert (infl.p0_pa, infl.dp_pa, infl.np, infl.e0_pa, infl.de_pa, infl.ne) == (P0, DP, NP, E0, DE, NE)
+    assert infl.valve == 1 and defl.valve == 2
+    cells = synthetic_cells(NP, NE, 3)
+    assert infl.cell(3, 7) == cells[3 * NE + 7]
+
+
+def test_grid_nodes_are_exact():
+    lut = Lut(synthetic_blob())
+    for i in range(NP):
+        for j in range(0, NE, 5):
+            p, e = P0 + i * DP, E0 + j * DE
+            if e >= lut.resolution_pa(p, e):
+                assert lut.on_time_us(p, e) == lut.infl.cell(i, j) * UNIT_US
+                assert lut.on_time_us(p, -e) == lut.defl.cell(i, j) * UNIT_US
+
+
+def test_midpoints_round_half_up():
+    lut = Lut(synthetic_blob())
+    # Between two error nodes whose cells differ by an odd count, the half rounds up.
+    c0, c1 = lut.infl.cell(2, 10), lut.infl.cell(2, 11)
+    assert (c1 - c0) % 2 == 1
+    assert lut.on_time_us(2 * DP, E0 + 10 * DE + DE // 2) == (c0 + (c1 - c0 + 1) // 2) * UNIT_US
+
+
+def test_dead_zone_gives_zero():
+    lut = Lut(synthetic_blob())
+    for p in (0, 12345, 30000, 55000):
+        zone = lut.resolution_pa(p, 1)
+        assert lut.on_time_us(p, zone - 1) == 0
+        assert lut.on_time_us(p, zone) > 0
+        zone_d = lut.resolution_pa(p, -1)
+        assert lut.on_time_us(p, -(zone_d - 1)) == 0
+        assert lut.on_time_us(p, -zone_d) > 0
+    assert lut.on_time_us(20000, 0) == 0
+
+
+def test_saturates_outside_the_grid():
+    lut = Lut(synthetic_blob())
+    top = P0 + (NP - 1) * DP
+    assert lut.on_time_us(top + 40000, 9000) == lut.on_time_us(top, 9000)
+    assert lut.on_time_us(-30000, 9000) == lut.on_time_us(P0, 9000)
+    # Beyond the error axis: the last column, never above t_max.
+    big = lut.on_time_us(20000, 10 ** 6)
+    assert big == lut.on_time_us(20000, E0 + (NE - 1) * DE)
+    assert big <= lut.infl.t_max * UNIT_US
+    assert lut.max_on_us == 5000 * UNIT_US
+
+
+def test_valve_tables_are_separate():
+    lut = Lut(synthetic_blob())
+    assert lut.on_time_us(40000, 8000) > lut.on_time_us(40000, -8000)
+
+
+def test_monotone_in_error():
+    lut = Lut(synthetic_blob())
+    for p in (0, 7777, 25000, 54999):
+        last = 0
+        for e in range(0, 52000, 250):
+            t = lut.on_time_us(p, e)
+            assert t >= last
+            last = t
+
+
+def test_rejects_wrong_magic():
+    blob = bytearray(synthetic_blob())
+    blob[0:4] = b"XLUT"
+    assert "magic" in str(raises(BlobError, parse, bytes(blob)))
+
+
+def test_rejects_unknown_major_version():
+    assert "major version 2" in str(raises(BlobError, parse, patched(synthetic_blob(), 4, "<B", 2)))
+
+
+def test_accepts_newer_minor_version():
+    assert parse(patched(synthetic_blob(), 5, "<B", 7))[0]["version"] == (1, 7)
+
+
+def test_rejects_bad_crc():
+    blob = bytearray(synthetic_blob())
+    blob[100] ^= 0x40
+    assert "CRC" in str(raises(BlobError, parse, bytes(blob)))
+
+
+def test_rejects_every_truncation():
+    blob = synthetic_blob()
+    for n in range(len(blob)):
+        e = raises(BlobError, parse, blob[:n])
+        assert "truncated" in str(e), (n, str(e))
+
+
+def test_rejects_trailing_bytes():
+    assert "size mismatch" in str(raises(BlobError, parse, synthetic_blob() + b"\x00"))
+
+
+def test_rejects_empty_axes():
+    blob = synthetic_blob()
+    for off, n in ((6, 0), (6, 1), (12, 0), (12, 1)):
+        e = raises(BlobError, parse, patched(blob, INFL_DESC + off, "<H", n))
+        assert "at least 2 points" in str(e)
+
+
+def test_rejects_zero_steps():
+    blob = synthetic_blob()
+    for off in (4, 10):
+        assert "steps" in str(raises(BlobError, parse, patched(blob, INFL_DESC + off, "<H", 0)))
+
+
+def test_rejects_axes_beyond_the_data():
+    blob = synthetic_blob()
+    e = raises(BlobError, parse, patched(blob, INFL_DESC + 12, "<H", 200))
+    assert "past the end" in str(e)
+    e = raises(BlobError, parse, patched(blob, INFL_DESC + 16, "<I", 10 ** 6))
+    assert "past the end" in str(e)

@@ -1,0 +1,59 @@
+"""The core cases (tests/core) on the board interpreters, and mpy-cross over all board code."""
+
+import re
+
+import pytest
+
+from tests.targets import (MPY_CROSS, ROOT, needs_micropython, needs_mpy_cross, needs_wasm,
+                           run_micropython, run_wasm)
+
+RUNNER = ROOT / "tests/core/runner.py"
+
+
+def summary(out):
+    m = re.search(r"(\d+) passed, (\d+) failed", out)
+    assert m, out
+    return int(m.group(1)), int(m.group(2))
+
+
+def core_case_count():
+    n = 0
+    for path in (ROOT / "tests/core").glob("test_*.py"):
+        n += len(re.findall(r"^def test_", path.read_text(), re.M))
+    return n
+
+
+@needs_micropython
+def test_core_on_unix_port():
+    r = run_micropython(RUNNER)
+    passed, failed = summary(r.stdout)
+    assert failed == 0 and r.returncode == 0, r.stdout[-3000:] + r.stderr
+    assert passed == core_case_count()
+
+
+@needs_wasm
+def test_core_on_wasm_port_32bit():
+    r = run_wasm(RUNNER)
+    passed, failed = summary(r.stdout)
+    assert failed == 0 and r.returncode == 0, r.stdout[-3000:] + r.stderr
+    assert passed == core_case_count()
+
+
+@needs_wasm
+def test_wasm_port_is_32_bit():
+    probe = ROOT / "tests/wasm/probe.py"
+    r = run_wasm(probe)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "ticks_period=1073741824 smallint_alloc=True" in r.stdout
+
+
+BOARD_FILES = sorted(p for d in ("shared", "firmware") for p in (ROOT / d).rglob("*.py"))
+
+
+@needs_mpy_cross
+@pytest.mark.parametrize("path", BOARD_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_mpy_cross_compiles(path, tmp_path):
+    import subprocess
+
+    r = subprocess.run([MPY_CROSS, "-o", str(tmp_path / "out.mpy"), str(path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

@@ -5,13 +5,19 @@ a baseline measured in the same run where the brief asks for a ratio.
 """
 
 import argparse
+import os
 import platform
+import shutil
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
 
 from sim.plant import Plant  # noqa: E402
 
@@ -41,6 +47,76 @@ def plant_speed(orifice, sim_s=20.0, dt=1e-3):
     return sim_s / median_time(run)
 
 
+def core_costs(interp):
+    """Run tools/bench_core.py on an interpreter; {name: value}."""
+    if interp == "cpython":
+        cmd, env = [sys.executable, "tools/bench_core.py"], dict(os.environ, PYTHONPATH=str(ROOT))
+    else:
+        exe = Path(sys.executable).parent / "micropython"
+        exe = str(exe) if exe.exists() else shutil.which("micropython")
+        if not exe:
+            return None
+        cmd, env = [exe, "tools/bench_core.py"], dict(os.environ, MICROPYPATH=f"{ROOT}:.frozen")
+    out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, check=True).stdout
+    return {k: v for k, v in (line.split() for line in out.splitlines())}
+
+
+def float_reference_us(queries=5000):
+    """Per-query cost of a float bilinear lookup with numpy on the same 13 x 51 grid."""
+    rng = np.random.default_rng(0)
+    cells = rng.integers(0, 60000, size=(13, 51)).astype(float)
+    p0, dp, e0, de = 0.0, 4583.0, 250.0, 1000.0
+    ps = rng.uniform(-2000, 58000, queries)
+    es = rng.uniform(0, 50000, queries)
+
+    def one(p, e):
+        ip = np.clip((p - p0) / dp, 0, 12)
+        i = min(int(np.floor(ip)), 11)
+        fp = ip - i
+        ie = np.clip((e - e0) / de, 0, 50)
+        j = min(int(np.floor(ie)), 49)
+        fe = ie - j
+        c = cells[i:i + 2, j:j + 2]
+        return float(np.array([1 - fp, fp]) @ c @ np.array([1 - fe, fe]))
+
+    def run():
+        for p, e in zip(ps, es):
+            one(p, e)
+
+    return median_time(run) / queries * 1e6
+
+
+def core_section():
+    cp, mp = core_costs("cpython"), core_costs("micropython")
+    ref = float_reference_us()
+    lines = [
+        "## Board hot paths (tools/bench_core.py), microseconds per call",
+        "",
+        "The same file runs on each interpreter (`python tools/bench_core.py`,",
+        "`MICROPYPATH=.:.frozen micropython tools/bench_core.py`). A controller's figure is the",
+        "whole tick of a closed loop over a fixed pressure ramp, the `off` row the same loop with",
+        "only the safety layer, so the difference is the controller itself.",
+        "",
+        "| path | CPython | MicroPython unix port (bytecode) | goal |",
+        "|---|---|---|---|",
+    ]
+    mpv = (lambda k: mp[k]) if mp else (lambda k: "n/a")
+    lines.append(f"| `Lut.on_time_us` | {cp['lookup']} | {mpv('lookup')} | |")
+    for name in ("hysteresis", "inverse"):
+        lines.append(f"| `{name}.update` (tick) | {cp[name]} | {mpv(name)} | <= 10 us (unix port) |")
+    lines.append(f"| `off.update` (tick, baseline) | {cp['loop_overhead']} | {mpv('loop_overhead')} | |")
+    lines += [
+        "",
+        f"Float reference, numpy bilinear per query on the same grid (CPython): {ref:.2f} us, "
+        f"{ref / float(cp['lookup']):.1f}x the integer lookup on CPython.",
+        "",
+        f"Blob for the paper's grid (13 x 51 per valve): {cp['blob_bytes_per_valve']} bytes per valve, "
+        "header and CRC shared out (goal <= 2048).",
+        "",
+    ]
+    return lines
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="BENCHMARKS.md")
@@ -61,6 +137,9 @@ def main():
         speed = plant_speed(d)
         lines.append(f"| paper-{d} | {speed:.0f}x real time | >= 100x |")
         print(lines[-1], flush=True)
+    lines.append("")
+    lines += core_section()
+    print("\n".join(lines[-12:]), flush=True)
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 

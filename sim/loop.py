@@ -1,0 +1,76 @@
+"""Closed loop on CPython: a plant, one of the shared/ controllers, and the board's integer view.
+
+The controller sees what a board would: integer Pa from the sensed kPa, integer reference Pa
+and a microsecond tick count (``shared.compat.ticks_add``, wrapping at 2**30).  Every tick is
+recorded; ``--trace`` files let ``tools/replay.py`` feed the same inputs through the same code
+on MicroPython and compare the outputs tick by tick.
+"""
+
+import json
+
+from shared.compat import ticks_add
+from shared.valves import CHARGE, DISCHARGE
+
+TRACE_FORMAT = "pneu-trace/1"
+
+
+def to_pa(kpa):
+    return int(round(kpa * 1000.0))
+
+
+class Trace:
+    """Writes a trace: one JSON header line, then ``now_us p_pa ref_pa out`` per tick."""
+
+    def __init__(self, path, controller, cfg, lut_blob=None):
+        self.f = open(path, "w")
+        header = {"format": TRACE_FORMAT, "controller": controller, "config": cfg,
+                  "lut_hex": lut_blob.hex() if lut_blob else None}
+        self.f.write(json.dumps(header) + "\n")
+
+    def tick(self, now_us, p_pa, ref_pa, out):
+        self.f.write(f"{now_us} {p_pa} {ref_pa} {out}\n")
+
+    def close(self):
+        self.f.close()
+
+
+def read_trace(path):
+    """(header, rows) of a trace file; rows are (now_us, p_pa, ref_pa, out) tuples."""
+    with open(path) as f:
+        header = json.loads(f.readline())
+        if header.get("format") != TRACE_FORMAT:
+            raise ValueError(f"{path}: not a {TRACE_FORMAT} trace")
+        rows = [tuple(int(x) for x in line.split()) for line in f if line.strip()]
+    return header, rows
+
+
+def run(plant, controller, reference, duration_s, p0_kpa, dt_s=1e-3, trace=None):
+    """Run the loop; ``reference(t_s) -> kPa``.  Returns per-tick lists (t, ref, p, sensed, valves).
+
+    The plant starts settled at p0_kpa.  Each tick: sense, decide, then apply the valves for one
+    plant step, as a board's loop would.
+    """
+    plant.reset(p0_kpa)
+    n = int(round(duration_s / dt_s))
+    dt_us = int(round(dt_s * 1e6))
+    out = {"t": [], "ref": [], "p": [], "sensed": [], "charge": [], "discharge": []}
+    sensed = p0_kpa
+    now = 0
+    has_true = hasattr(plant, "true_kpa")
+    for k in range(n):
+        t = k * dt_s
+        ref = reference(t)
+        p_pa, ref_pa = to_pa(sensed), to_pa(ref)
+        bits = controller.update(now, p_pa, ref_pa)
+        if trace:
+            trace.tick(now, p_pa, ref_pa, bits)
+        charge, discharge = bool(bits & CHARGE), bool(bits & DISCHARGE)
+        sensed = plant.step(dt_s, charge, discharge)
+        out["t"].append(t + dt_s)
+        out["ref"].append(ref)
+        out["p"].append(plant.true_kpa if has_true else sensed)
+        out["sensed"].append(sensed)
+        out["charge"].append(charge)
+        out["discharge"].append(discharge)
+        now = ticks_add(now, dt_us)
+    return out

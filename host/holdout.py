@@ -1,0 +1,52 @@
+"""Held-out accuracy: random pulses on the rig, settled change against the table's prediction."""
+
+import random
+
+import numpy as np
+
+from shared.valves import CHARGE, DISCHARGE
+
+TOP_PA = 55000
+
+
+def predicted_dp(lut, p_pa, valve, on_us, e_max=60000):
+    """The change the table says on_us makes from p_pa: the smallest |error| it answers with on_us.
+
+    None when on_us lies beyond what the table covers from there."""
+    sign = 1 if valve == CHARGE else -1
+    if lut.on_time_us(p_pa, sign * e_max) < on_us:
+        return None
+    lo, hi = 0, e_max
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if lut.on_time_us(p_pa, sign * mid) >= on_us:
+            hi = mid
+        else:
+            lo = mid
+    return sign * hi
+
+
+def run(rig, lut, n, seed=0, t_min_us=20000, progress=None):
+    """Fire n random pulses (seeded); return a list of (sample, predicted_pa, error_pa)."""
+    rng = random.Random(seed)
+    out = []
+    while len(out) < n:
+        valve = rng.choice((CHARGE, DISCHARGE))
+        p0 = rng.uniform(5000 if valve == DISCHARGE else 0, 50000)
+        reach = TOP_PA - p0 if valve == CHARGE else -0.9 * p0
+        t_reach = lut.on_time_us(int(p0), int(reach))
+        if t_reach <= t_min_us:
+            continue
+        on_us = int(rng.uniform(t_min_us, t_reach))
+        s = rig.experiment(valve, on_us, int(p0))
+        pred = predicted_dp(lut, s.p_before_pa, valve, on_us)
+        if pred is not None:
+            out.append((s, pred, s.dp_pa - pred))
+        if progress:
+            progress(len(out), n)
+    return out
+
+
+def summary_kpa(results):
+    err = np.abs([e for _, _, e in results]) / 1000.0
+    return {"median_kpa": float(np.median(err)), "p95_kpa": float(np.percentile(err, 95)), "n": len(err)}

@@ -1,0 +1,179 @@
+"""Invert calibration samples into the two uniform tables of the LUT blob (paper Sec. III-B).
+
+For each valve and on-time, the settled changes measured at scattered initial pressures are
+interpolated onto the uniform pressure rows.  Along each row, dP(t_on) is made monotone by
+isotonic regression (pool-adjacent-violators), then inverted onto the uniform error axis by
+linear interpolation.  The change of the shortest on-time is the row's dead zone; errors below
+it keep the shortest on-time in the cells (the lookup returns 0 there).  Beyond the largest
+measured change the on-time is extrapolated along the last segment, up to the valve maximum.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.blob import build
+from shared.experiment import CLIPPED
+from shared.valves import CHARGE, DISCHARGE
+
+P_AXIS = (0, 2500, 23)  # p0, step, points: 0 .. 55 kPa
+E_AXIS = (0, 1375, 41)  # e0, step, points: 0 .. 55 kPa
+NEAR_PA = 7500  # a row further than this from every sample of an on-time has no data for it
+UNREACHABLE_PA = 65535
+
+
+class InversionError(ValueError):
+    """The samples cannot give a valid table; str() says why."""
+
+
+@dataclass
+class ValveTable:
+    valve: int
+    on_times_us: np.ndarray  # the calibrated on-times, ascending
+    forward_pa: np.ndarray  # rows x on-times: monotone settled |dP| (NaN where no data)
+    cells_us: np.ndarray  # rows x errors: the inverse, on-time in us
+    dead_zone_pa: np.ndarray  # rows
+
+
+def pava(y, w):
+    """Isotonic (non-decreasing) least-squares fit of y with weights w."""
+    vals, wts, cnt = [], [], []
+    for yi, wi in zip(y, w):
+        vals.append(float(yi))
+        wts.append(float(wi))
+        cnt.append(1)
+        while len(vals) > 1 and vals[-2] > vals[-1]:
+            tw = wts[-2] + wts[-1]
+            v = (vals[-2] * wts[-2] + vals[-1] * wts[-1]) / tw
+            c = cnt[-2] + cnt[-1]
+            vals[-2:], wts[-2:], cnt[-2:] = [v], [tw], [c]
+    return np.repeat(vals, cnt)
+
+
+def pchip(x, xs, ys):
+    """Monotone piecewise-cubic (Fritsch-Carlson) interpolation of increasing xs, ys at x."""
+    h = np.diff(xs)
+    delta = np.diff(ys) / h
+    m = np.zeros_like(ys)
+    m[0], m[-1] = delta[0], delta[-1]
+    for i in range(1, len(xs) - 1):
+        if delta[i - 1] * delta[i] > 0:
+            w1, w2 = 2 * h[i] + h[i - 1], h[i] + 2 * h[i - 1]
+            m[i] = (w1 + w2) / (w1 / delta[i - 1] + w2 / delta[i])
+    x = np.clip(x, xs[0], xs[-1])
+    k = np.clip(np.searchsorted(xs, x) - 1, 0, len(xs) - 2)
+    t = (x - xs[k]) / h[k]
+    h00, h10, h01, h11 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t, -2 * t**3 + 3 * t**2, t**3 - t**2
+    return h00 * ys[k] + h10 * h[k] * m[k] + h01 * ys[k + 1] + h11 * h[k] * m[k + 1]
+
+
+def rows_pa(p_axis=P_AXIS):
+    p0, dp, n = p_axis
+    return p0 + dp * np.arange(n)
+
+
+def forward_grid(samples, valve, p_axis=P_AXIS):
+    """(on-times, rows x on-times |dP| with NaN where unknown, counts) for one valve."""
+    rows = rows_pa(p_axis)
+    own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
+    times = np.array(sorted({s.on_us for s in own}), dtype=float)
+    grid = np.full((len(rows), len(times)), np.nan)
+    counts = np.zeros_like(grid)
+    sign = 1.0 if valve == CHARGE else -1.0
+    for k, t in enumerate(times):
+        p, d = _merge(sorted((s.p_before_pa, sign * s.dp_pa) for s in own if s.on_us == t))
+        near = np.min(np.abs(rows[:, None] - p[None, :]), axis=1)
+        est = pchip(rows, p, d) if len(p) > 1 else np.full(len(rows), d[0])
+        ok = near <= NEAR_PA
+        grid[ok, k] = est[ok]
+        counts[ok, k] = 1.0 / (1.0 + near[ok] / 1000.0)
+    return times, grid, counts
+
+
+def _merge(points, within_pa=300):
+    """Average (pressure, dP) points that start within within_pa of each other."""
+    groups = []
+    for p, d in points:
+        if groups and p - groups[-1][0][-1] <= within_pa:
+            groups[-1][0].append(p)
+            groups[-1][1].append(d)
+        else:
+            groups.append(([p], [d]))
+    return (np.array([np.mean(g[0]) for g in groups]), np.array([np.mean(g[1]) for g in groups]))
+
+
+def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
+    times, grid, weights = forward_grid(samples, valve, p_axis)
+    if len(times) < 2:
+        raise InversionError(f"{'charge' if valve == CHARGE else 'discharge'} valve: fewer than 2 on-times measured")
+    e0, de, ne = e_axis
+    errors = e0 + de * np.arange(ne)
+    t_min = times[0]
+    cells = np.full((grid.shape[0], ne), t_min)
+    dead = np.full(grid.shape[0], float(UNREACHABLE_PA))
+    forward = np.full_like(grid, np.nan)
+    known = np.zeros(grid.shape[0], bool)
+    for g in range(grid.shape[0]):
+        ok = ~np.isnan(grid[g])
+        if ok.sum() < 2 or not ok[0]:
+            continue
+        known[g] = True
+        t, d = times[ok], pava(grid[g, ok], weights[g, ok])
+        forward[g, ok] = d
+        if d[-1] <= max(d[0], 0.0) + 200.0:
+            continue  # no on-time changes the pressure here (deflation at 0 kPa, say)
+        d = np.maximum(d, 0.0) + np.arange(len(d)) * 1e-3  # strictly increasing for the inverse
+        dead[g] = d[0]
+        inside = pchip(errors, d, t)
+        slope = (t[-1] - t[-2]) / max(d[-1] - d[-2], 1e-3)
+        beyond = np.minimum(t[-1] + (errors - d[-1]) * slope, t_max_us)
+        cells[g] = np.where(errors <= d[-1], inside, np.maximum(beyond, t[-1]))
+        cells[g] = np.maximum(cells[g], t_min)
+    if not known.any() or np.all(dead >= UNREACHABLE_PA):
+        raise InversionError(f"{'charge' if valve == CHARGE else 'discharge'} valve: the settled pressure does not "
+                             "grow with on-time anywhere (is the supply off, or is there a leak?)")
+    # Rows the samples never came near borrow the nearest row that has data.
+    have = np.flatnonzero(known)
+    for g in np.flatnonzero(~known):
+        src = have[np.argmin(np.abs(have - g))]
+        cells[g], dead[g], forward[g] = cells[src], dead[src], forward[src]
+    return ValveTable(valve, times, forward, cells, dead)
+
+
+def check_monotone(samples):
+    """Refuse data in which dP does not grow with on-time (supply off, leak, stuck valve)."""
+    for valve, name in ((CHARGE, "charge"), (DISCHARGE, "discharge")):
+        times, grid, _ = forward_grid(samples, valve)
+        rising = falling = 0
+        for row in grid:
+            ok = ~np.isnan(row)
+            if ok.sum() >= 3:
+                c = np.corrcoef(times[ok], row[ok])[0, 1]
+                if np.isfinite(c):
+                    rising += c > 0.5
+                    falling += c < 0.0
+        if rising == 0 or falling > rising:
+            raise InversionError(f"{name} valve: the settled change does not grow with on-time "
+                                 f"({rising} rows rise, {falling} fall); is the supply off, or is there a leak?")
+
+
+def settle_ms(samples):
+    """The settle wait the controller should use: the 90th percentile of the measured ones."""
+    vals = [s.settle_ms for s in samples if not s.status & CLIPPED]
+    return int(np.ceil(np.percentile(vals, 90))) if vals else 3000
+
+
+def build_blob(samples, t_max_us, meta, p_axis=P_AXIS, e_axis=E_AXIS):
+    """The LUT blob (shared.blob layout) and the two ValveTables it was made from."""
+    check_monotone(samples)
+    tables = [invert_valve(samples, v, t_max_us, p_axis, e_axis) for v in (CHARGE, DISCHARGE)]
+    t_top = max(t_max_us, max(int(t.cells_us.max()) for t in tables))
+    unit = max(1, -(-t_top // 65535))
+    packed = []
+    for t in tables:
+        units = np.clip(np.round(t.cells_us / unit), 1, 65535).astype(int)
+        dz = np.clip(np.ceil(t.dead_zone_pa), 0, UNREACHABLE_PA).astype(int)
+        packed.append((t.valve, p_axis[0], p_axis[1], e_axis[0], e_axis[1], int(-(-t_max_us // unit)),
+                       [int(x) for x in units.ravel()], [int(x) for x in dz]))
+    text = "\n".join(f"{k}={v}" for k, v in meta.items())
+    return build(packed, unit, min(65535, settle_ms(samples)), text), tables

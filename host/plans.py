@@ -1,0 +1,188 @@
+"""Calibration plans: which experiment to run next, as a pure function of the samples so far.
+
+Because ``next_request(samples)`` depends on nothing but the recorded samples, a sweep that was
+interrupted and resumed asks for exactly the experiments an uninterrupted one would have.
+
+``paper``: the paper's grid (Sec. IV-B).  Initial pressures 0, 2.5, 5, 10 ... 55 kPa and 51
+on-times from 20 ms to the valve maximum, for both valves, each from a seek to its initial
+pressure.
+
+``fast`` (the default): chained experiments (each starts where the last one settled: no seek,
+no venting back) on a geometric on-time ladder that is refined where the settled change jumps
+most between neighbouring rungs, so it is densest where dP changes fastest.  A greedy walk
+picks, from the present pressure, the pulse that fills the emptiest (valve, on-time, pressure)
+cell and keeps the actuator inside the calibrated range.
+"""
+
+import math
+from dataclasses import dataclass
+
+from shared.experiment import CLIPPED
+from shared.valves import CHARGE, DISCHARGE
+
+PAPER_PRESSURES_PA = (0, 2500, 5000, 10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000, 55000)
+PAPER_ON_TIMES = 51
+T_MIN_US = 20000
+# The paper's valve maximum on-time per orifice (Sec. IV-B).
+PAPER_T_MAX_US = {0.35: 5000000, 0.6: 900000, 0.9: 400000}
+DEFAULT_T_MAX_US = 5000000
+RANGE_PA = (0, 55000)
+REFINE_AT_PA = 25000
+
+
+@dataclass(frozen=True)
+class Request:
+    valve: int
+    on_us: int
+    target_pa: int | None = None
+
+
+def t_max_for(orifice_mm):
+    return PAPER_T_MAX_US.get(round(float(orifice_mm), 2), DEFAULT_T_MAX_US) if orifice_mm else DEFAULT_T_MAX_US
+
+
+class PaperPlan:
+    name = "paper"
+
+    def __init__(self, t_max_us, t_min_us=T_MIN_US):
+        step = (t_max_us - t_min_us) / (PAPER_ON_TIMES - 1)
+        times = [int(round(t_min_us + k * step)) for k in range(PAPER_ON_TIMES)]
+        self.requests = [Request(v, t, p) for v in (CHARGE, DISCHARGE) for p in PAPER_PRESSURES_PA for t in times]
+
+    def next_request(self, samples):
+        return self.requests[len(samples)] if len(samples) < len(self.requests) else None
+
+    def remaining(self, samples):
+        return len(self.requests) - len(samples)
+
+
+class FastPlan:
+    name = "fast"
+
+    def __init__(self, t_max_us, t_min_us=T_MIN_US, rungs=7, max_rungs=14, gap_pa=2500, top_pa=60000,
+                 budget=460):
+        ratio = (t_max_us / t_min_us) ** (1.0 / (rungs - 1))
+        self.base = [int(round(t_min_us * ratio**k)) for k in range(rungs)]
+        self.max_rungs = max_rungs
+        self.gap_pa = gap_pa  # refine a ladder until neighbouring rungs differ by less than this
+        self.top_pa = top_pa  # never aim a pulse above this
+        self.budget = budget
+        self.bins = PAPER_PRESSURES_PA
+
+    # -- derived state, recomputed from the samples every time -------------------------------
+    def _ladder(self, samples, valve):
+        """On-times for a valve: the geometric base, plus midpoints where dP jumps most.
+
+        The jump between neighbouring rungs is judged at one mid-range pressure, from the
+        samples of exactly those on-times started nearest it."""
+        ladder = list(self.base)
+        own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
+        while len(ladder) < self.max_rungs:
+            dps = [_nearest_dp(own, t, REFINE_AT_PA) for t in ladder]
+            gaps = [(abs(dps[i + 1] - dps[i]), i) for i in range(len(ladder) - 1)
+                    if dps[i] is not None and dps[i + 1] is not None]
+            if not gaps:
+                break
+            gap, i = max(gaps)
+            if gap <= self.gap_pa:
+                break
+            ladder.insert(i + 1, int(round(math.sqrt(ladder[i] * ladder[i + 1]))))
+        return ladder
+
+    def _bin(self, p_pa):
+        return min(range(len(self.bins)), key=lambda i: abs(self.bins[i] - p_pa))
+
+    def _predict(self, samples, valve, on_us, p_pa):
+        """Expected dP of a pulse, from same-valve samples started near p_pa.
+
+        Between measured on-times it interpolates in log on-time; beyond the longest it grows
+        as on_us**0.6 (filling slows as the pressures meet); below the shortest, linearly."""
+        own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
+        if not own:
+            return None
+        near = [s for s in own if abs(s.p_before_pa - p_pa) <= 7500] or own
+        by_t = {}
+        for s in sorted(near, key=lambda s: abs(s.p_before_pa - p_pa)):
+            by_t.setdefault(s.on_us, s.dp_pa)  # the sample started nearest p_pa, per on-time
+        if on_us in by_t:
+            return by_t[on_us]
+        shorter = [t for t in by_t if t < on_us]
+        longer = [t for t in by_t if t > on_us]
+        if shorter and longer:
+            a, b = max(shorter), min(longer)
+            w = math.log(on_us / a) / math.log(b / a)
+            return by_t[a] + w * (by_t[b] - by_t[a])
+        if shorter:
+            a = max(shorter)
+            return by_t[a] * (on_us / a) ** 0.6
+        b = min(longer)
+        return by_t[b] * on_us / b
+
+    def _feasible(self, samples, valve, on_us, p_pa):
+        if valve == DISCHARGE and p_pa < 1500:
+            return False
+        dp = self._predict(samples, valve, on_us, p_pa)
+        if dp is None:
+            return on_us == self.base[0]
+        end = p_pa + dp
+        return end <= self.top_pa if valve == CHARGE else end >= -1000
+
+    def _open_cells(self, samples):
+        filled = {(s.valve, s.on_us, self._bin(s.p_before_pa)) for s in samples}
+        cells = []
+        for valve in (CHARGE, DISCHARGE):
+            for t in self._ladder(samples, valve):
+                for b, centre in enumerate(self.bins):
+                    if (valve, t, b) not in filled and self._feasible(samples, valve, t, centre):
+                        cells.append((valve, t, b))
+        return cells
+
+    # -- the plan interface ----------------------------------------------------------------
+    def next_request(self, samples):
+        if len(samples) >= self.budget:
+            return None
+        p = samples[-1].p_after_pa if samples else 0
+        cells = self._open_cells(samples)
+        if not cells:
+            return None
+        here = self._bin(p)
+        per_bin = {}
+        for _, _, b in cells:
+            per_bin[b] = per_bin.get(b, 0) + 1
+
+        def landing_score(valve, t):
+            dp = self._predict(samples, valve, t, p) or 0.0
+            return per_bin.get(self._bin(p + dp), 0)
+
+        local = [(v, t) for v, t, b in cells if b == here and self._feasible(samples, v, t, p)]
+        if local:
+            # Fill a cell here; among them, land where most cells are still open.
+            valve, t = max(local, key=lambda c: (landing_score(*c), -c[1]))
+            return Request(valve, t)
+        # Nothing left here: move towards the nearest pressure with open cells.
+        goal = self.bins[min(per_bin, key=lambda b: (abs(self.bins[b] - p), b))]
+        valve = CHARGE if goal > p else DISCHARGE
+        options = [t for t in self._ladder(samples, valve) if self._feasible(samples, valve, t, p)] or [self.base[0]]
+
+        def miss(t):
+            dp = self._predict(samples, valve, t, p)
+            return abs(p + (dp or 0.0) - goal)
+
+        return Request(valve, min(options, key=lambda t: (miss(t), t)))
+
+    def remaining(self, samples):
+        return min(len(self._open_cells(samples)), self.budget - len(samples))
+
+
+def _nearest_dp(samples, on_us, p_pa, within_pa=10000):
+    """dP of the sample of this on-time started nearest p_pa (None if none is within reach)."""
+    cands = [s for s in samples if s.on_us == on_us and abs(s.p_before_pa - p_pa) <= within_pa]
+    return min(cands, key=lambda s: abs(s.p_before_pa - p_pa)).dp_pa if cands else None
+
+
+def make_plan(name, t_max_us):
+    if name == "paper":
+        return PaperPlan(t_max_us)
+    if name == "fast":
+        return FastPlan(t_max_us)
+    raise ValueError(f"unknown plan {name!r} (choose paper or fast)")

@@ -147,11 +147,10 @@ def check_monotone(samples):
         rising = falling = 0
         for row in grid:
             ok = ~np.isnan(row)
-            if ok.sum() >= 3:
+            if ok.sum() >= 3 and np.ptp(row[ok]) > 0:
                 c = np.corrcoef(times[ok], row[ok])[0, 1]
-                if np.isfinite(c):
-                    rising += c > 0.5
-                    falling += c < 0.0
+                rising += c > 0.5
+                falling += c < 0.0
         if rising == 0 or falling > rising:
             raise InversionError(f"{name} valve: the settled change does not grow with on-time "
                                  f"({rising} rows rise, {falling} fall); is the supply off, or is there a leak?")

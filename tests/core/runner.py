@@ -4,7 +4,7 @@
 
 import sys
 
-MODULES = ("test_lut", "test_pulse", "test_controllers", "test_alloc")
+MODULES = ("test_lut", "test_pulse", "test_controllers", "test_alloc", "test_firmware")
 
 
 def run(modules=MODULES):

@@ -52,6 +52,7 @@ function copyTree(hostDir, portDir) {
 }
 
 copyTree(path.join(repo, "shared"), "/repo/shared");
+copyTree(path.join(repo, "firmware"), "/repo/firmware");
 copyTree(path.join(repo, "tests", "core"), "/repo/tests/core");
 mp.FS.writeFile("/repo/tests/__init__.py", "");
 for (const [host, port] of extra) {

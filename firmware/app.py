@@ -1,0 +1,212 @@
+# The standalone board: boot (config, tables, hardware) and the control loop.
+#   sensors sampled and channels ticked every tick_us (1 ms: >= 500 Hz sampling, 1 ms pulse
+#   resolution); the controllers decide at their own 10 ms period; serial bytes are served
+#   between ticks.  Hardware comes from the board profile and the injected machine module.
+
+import sys
+
+from firmware import config as C
+from firmware.channel import F_LEAK, F_OVER, Channel
+from firmware.hal import AnalogReference, AnalogSSC, Buttons, I2cSSC, SerialReference, Valve
+from firmware.sequence import Sequence
+from firmware.server import Server
+from firmware.store import Store
+from shared.compat import ticks_add, ticks_diff
+from shared.controllers import config as controller_config
+from shared.lut import Lut
+
+CONFIG = "config.json"
+
+
+def boards():
+    from firmware.boards import esp32, pico
+
+    return {"pico": pico, "esp32": esp32}
+
+
+class Clock:
+    # A board's own clock.  The virtual board's machine module brings a virtual one instead.
+    def __init__(self):
+        import time
+
+        self.time = time
+
+    def ticks_us(self):
+        return self.time.ticks_us()
+
+    def sleep_until(self, t_us):
+        d = ticks_diff(t_us, self.time.ticks_us())
+        if d > 0:
+            self.time.sleep_us(d)
+
+
+class Stdio:
+    # USB CDC (or the unix port's stdin/stdout).  Ctrl-C is the REPL's keyboard interrupt on
+    # every MicroPython board; the unix port on a raw pty only sees the byte, so raise it here.
+    def __init__(self):
+        import select
+
+        self.stdin = sys.stdin.buffer if hasattr(sys.stdin, "buffer") else sys.stdin
+        self.poller = select.poll()
+        self.poller.register(sys.stdin, select.POLLIN)
+
+    def any(self):
+        return bool(self.poller.poll(0))
+
+    def read_byte(self):
+        b = self.stdin.read(1)
+        if not b:
+            return -1
+        if b[0] == 3:
+            raise KeyboardInterrupt
+        return b[0]
+
+    def write(self, line):
+        sys.stdout.write(line + "\n")
+        if hasattr(sys.stdout, "flush"):
+            sys.stdout.flush()
+
+
+class NullPin:
+    def value(self, v=None):
+        return 0
+
+
+class Board:
+    def __init__(self, machine, store=None, clock=None, serial=None):
+        self.machine = machine
+        self.store = store or Store()
+        self.clock = clock or (machine.virtual_clock() if hasattr(machine, "virtual_clock") else Clock())
+        self.serial = serial or Stdio()
+        self.channels = []
+        self.problems = []  # what boot found wrong, reported at boot and by STATUS
+        self.pump = None
+        self.supply = None
+        self.wdt = None
+        try:
+            self._boot()
+        except C.ConfigError as e:
+            self.problems.append(str(e))
+            self.channels = []  # a bad config runs no channel: every valve stays closed
+        name = self.cfg["board"] if self.channels else "unconfigured"
+        self.server = Server(self.channels, self.serial.write, name, self.store, self._on_stop)
+        self.server.problems = self.problems
+        for p in self.problems:
+            self.serial.write("# boot: " + p)
+        self.tick_us = self.cfg["tick_us"] if self.channels else 1000
+
+    def _boot(self):
+        data, self.cfg, why = self.store.load(CONFIG, lambda text: C.load(text, boards()))
+        if self.cfg is None:
+            raise C.ConfigError(why)
+        profile = boards()[self.cfg["board"]]
+        m = self.machine
+        ctl = controller_config({"max_pa": self.cfg["max_pa"], "min_pa": self.cfg["min_pa"],
+                                 "max_on_us": self.cfg["max_on_us"], "band_infl_pa": self.cfg["band_infl_pa"],
+                                 "band_defl_pa": self.cfg["band_defl_pa"]})
+        buses = {}
+        for k, c in enumerate(self.cfg["channels"]):
+            sensor = self._sensor(profile, c["sensor"], buses)
+            lut, lut_error = None, None
+            _, lut, lut_error = self.store.load(c["lut"], Lut)
+            if lut_error:
+                self.problems.append("channel %d: %s" % (k, lut_error))
+            cfg = dict(ctl)
+            cfg["controller"] = c["controller"]
+            ch = Channel(k, Valve(profile.pin_out(m, c["charge_pin"])), Valve(profile.pin_out(m, c["discharge_pin"])),
+                         sensor, cfg, lut, lut_error)
+            if ch.set_controller(c["controller"]):
+                self.problems.append("channel %d: controller %s needs a LUT; valves stay closed" % (k, c["controller"]))
+            ch.lut_name = c["lut"]
+            ch.ref_source = c["reference"]["source"]
+            ch.reference = self._reference(profile, c["reference"])
+            self.channels.append(ch)
+        if self.cfg["supply_sensor"]:
+            self.supply = self._sensor(profile, self.cfg["supply_sensor"], buses)
+        if self.cfg["pump_pin"] is not None:
+            self.pump = Valve(profile.pin_out(m, self.cfg["pump_pin"]))
+            self.pump.set(1)
+        if self.cfg["watchdog_ms"] and hasattr(m, "WDT"):
+            self.wdt = m.WDT(timeout=self.cfg["watchdog_ms"])
+        if hasattr(m, "Timer"):
+            # The timer guard: even if the loop stalls, no valve outlives its maximum on-time.
+            self.guard = m.Timer(-1)
+            self.guard.init(period=10, mode=m.Timer.PERIODIC, callback=self._guard)
+
+    def _sensor(self, profile, s, buses):
+        if s["type"] == "analog":
+            return AnalogSSC(profile.adc(self.machine, s["adc"]), s["range_pa"], s["divider"])
+        if s["bus"] not in buses:
+            buses[s["bus"]] = profile.i2c(self.machine, s["bus"])
+        return I2cSSC(buses[s["bus"]], s["address"], s["range_pa"])
+
+    def _reference(self, profile, r):
+        src = r["source"]
+        if src == "serial":
+            return SerialReference(r["initial_pa"])
+        if src == "analog":
+            return AnalogReference(profile.adc(self.machine, r["adc"]), r["max_pa"])
+        if src == "buttons":
+            return Buttons(profile.pin_in(self.machine, r["grip_pin"]), profile.pin_in(self.machine, r["release_pin"]),
+                           r["grip_pa"], r["release_pa"])
+        f = open(self.store.path(r["file"]))
+        try:
+            seq = Sequence(f.read(), r["loop"])
+        finally:
+            f.close()
+        seq.start(self.clock.ticks_us())
+        return seq
+
+    def _guard(self, timer):
+        now = self.clock.ticks_us()
+        for ch in self.channels:
+            if ch.out and ticks_diff(now, ch.opened_at) > ch.cfg["max_on_us"] + 20000:
+                ch.charge.set(0)
+                ch.discharge.set(0)
+
+    def _on_stop(self):
+        if self.pump is not None:
+            self.pump.set(0)
+
+    def step(self, now_us):
+        # One loop iteration: tick every channel, then serve the serial line.
+        faults = 0
+        for ch in self.channels:
+            ch.tick(now_us, ch.reference.read(now_us))
+            faults |= ch.faults
+        if self.pump is not None and faults & (F_LEAK | F_OVER):
+            self.pump.set(0)
+        self.server.poll(now_us)
+        while self.serial.any():
+            b = self.serial.read_byte()
+            if b < 0:
+                break
+            self.server.feed(b)
+        if self.wdt is not None:
+            self.wdt.feed()
+
+    def close_all(self):
+        for ch in self.channels:
+            ch.stop()
+        if self.pump is not None:
+            self.pump.set(0)
+
+    def run(self):
+        t = self.clock.ticks_us()
+        try:
+            while True:
+                now = self.clock.ticks_us()
+                self.step(now)
+                t = ticks_add(t, self.tick_us)
+                if ticks_diff(t, now) < -100 * self.tick_us:
+                    t = now  # a long stall: do not try to catch up tick by tick
+                self.clock.sleep_until(t)
+        finally:
+            self.close_all()
+            self.serial.write("# stopped: all valves closed")
+
+
+def main():
+    import machine
+
+    Board(machine).run()

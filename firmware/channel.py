@@ -1,0 +1,183 @@
+# One actuator channel: two valves, a sensor, a controller, and the modes and faults around it.
+#   mode CONTROL     the controller tracks the reference
+#   mode PULSE       one raw timed pulse (PULSE command)
+#   mode EXPERIMENT  the calibration experiment (EXP command)
+# Faults latch until cleared.  Over pressure vents until below the limit, then closes; every
+# other fault closes both valves.  tick() allocates nothing.
+
+from shared.compat import const, ticks_add, ticks_diff
+from shared.controllers import make
+from shared.experiment import DONE, Experiment
+from shared.pulse import PulseTimer
+from shared.valves import CHARGE, CLOSED, DISCHARGE
+
+CONTROL = const(0)
+PULSE = const(1)
+EXPERIMENT = const(2)
+
+# fault bits
+F_OVER = const(1)  # pressure above max_pa
+F_SENSOR = const(2)  # sensor out of range, diagnostic status or bus error
+F_STUCK = const(4)  # the reading did not move while a valve was open
+F_NOLUT = const(8)  # the controller needs a table that is missing or invalid
+F_LEAK = const(16)  # the pressure rose with both valves closed (charge valve stuck open?)
+FAULT_NAMES = (("over", F_OVER), ("sensor", F_SENSOR), ("stuck", F_STUCK), ("nolut", F_NOLUT), ("leak", F_LEAK))
+
+_STUCK_US = const(300000)  # a working valve open this long must move the reading ...
+_STUCK_PA = const(150)  # ... by this much
+_STUCK_MIN_PA = const(5000)  # a discharge valve only works above this
+_LEAK_QUIET_US = const(2000000)  # closed this long, relaxation is over, and then ...
+_LEAK_WINDOW_US = const(500000)  # ... a rise of _LEAK_PA within this window is a leak-in
+_LEAK_PA = const(2000)
+
+
+class Channel:
+    def __init__(self, index, charge, discharge, sensor, cfg, lut=None, lut_error=None):
+        self.index = index
+        self.charge = charge  # hal.Valve
+        self.discharge = discharge
+        self.sensor = sensor  # hal.AnalogSSC or hal.I2cSSC
+        self.cfg = cfg  # shared.controllers config dict (limits, bands, period)
+        self.lut = lut
+        self.lut_error = lut_error  # why there is no table, for STATUS
+        self.timer = PulseTimer(cfg["max_on_us"])
+        self.experiment = Experiment(max_pa=cfg["max_pa"], max_wait_us=min(20000000, 4 * cfg["max_on_us"]))
+        self.faults = 0
+        self.mode = CONTROL
+        self.ref_pa = 0
+        self.p_pa = 0
+        self.out = CLOSED
+        self.now = 0  # the tick being run
+        self.opened_at = 0  # when the valve now open was opened (the timer guard reads it)
+        self.moved_at = 0  # last tick the reading moved by _STUCK_PA while a valve was open
+        self.moved_pa = 0
+        self.was_open = True  # leak watch: valves closed since closed_since; the rise is
+        self.closed_since = 0  # measured over windows starting at window_at from window_pa
+        self.window_at = 0
+        self.window_pa = 0
+        self.exp_done = False  # an experiment finished and its reply is owed
+        self.set_controller(cfg.get("controller", "off"))
+
+    def set_controller(self, name):
+        # Returns an error string, or None.
+        if name == "inverse" and self.lut is None:
+            self.faults |= F_NOLUT
+            self.controller_name = "off"
+            self.ctl = make("off", self.cfg)
+            return "channel %d has no valid LUT (%s)" % (self.index, self.lut_error or "none loaded")
+        self.faults &= ~F_NOLUT
+        self.controller_name = name
+        self.ctl = make(name, self.cfg, self.lut)
+        self.mode = CONTROL
+        return None
+
+    def set_lut(self, lut):
+        self.lut = lut
+        self.lut_error = None
+        if self.controller_name == "inverse" or self.faults & F_NOLUT:
+            self.set_controller("inverse")
+
+    def stop(self):
+        self.timer.abort()
+        self.experiment.abort()
+        self.set_controller("off")
+        self._drive(CLOSED)
+
+    def clear(self):
+        self.faults &= F_NOLUT if self.lut is None and self.controller_name == "inverse" else 0
+        self.moved_pa = self.p_pa
+
+    def fault_text(self):
+        names = [n for n, bit in FAULT_NAMES if self.faults & bit]
+        return "+".join(names) if names else "none"
+
+    def start_pulse(self, now_us, valve, on_us):
+        self.experiment.abort()
+        self.mode = PULSE
+        return self.timer.start(now_us, valve, on_us, 0)
+
+    def start_experiment(self, now_us, valve, on_us, target_pa):
+        self.timer.abort()
+        self.mode = EXPERIMENT
+        self.exp_done = False
+        self.experiment.start(now_us, valve, min(on_us, self.cfg["max_on_us"]), target_pa)
+
+    def _drive(self, bits):
+        # The interlock at the pins: never both.
+        if bits and bits != self.out:
+            self.opened_at = self.now
+        if bits == CHARGE:
+            self.discharge.set(0)
+            self.charge.set(1)
+        elif bits == DISCHARGE:
+            self.charge.set(0)
+            self.discharge.set(1)
+        else:
+            self.charge.set(0)
+            self.discharge.set(0)
+            bits = CLOSED
+        self.out = bits
+
+    def _watch(self, now_us, p):
+        # Sensor faults; a reading that does not move while a valve works against a real
+        # pressure difference (stuck sensor or valve); a rise while both valves have been
+        # closed for long enough that relaxation is over (a leak-in, a charge valve stuck open).
+        if self.sensor.fault:
+            self.faults |= F_SENSOR
+        if self.out == CLOSED:
+            if self.was_open:
+                self.was_open = False
+                self.closed_since = now_us
+                self.window_at = now_us
+                self.window_pa = p
+            if ticks_diff(now_us, self.window_at) >= _LEAK_WINDOW_US:
+                if ticks_diff(now_us, self.closed_since) >= _LEAK_QUIET_US and p - self.window_pa > _LEAK_PA:
+                    self.faults |= F_LEAK
+                self.window_at = now_us
+                self.window_pa = p
+            self.moved_at = now_us
+            self.moved_pa = p
+            return
+        self.was_open = True
+        d = p - self.moved_pa
+        working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.cfg["max_pa"] // 2)
+        if d > _STUCK_PA or d < -_STUCK_PA or not working:
+            self.moved_at = now_us
+            self.moved_pa = p
+        elif ticks_diff(now_us, self.moved_at) > _STUCK_US:
+            self.faults |= F_STUCK
+
+    def tick(self, now_us, ref_pa):
+        # Read, check, decide, drive.  Returns the valve bits driven.
+        self.now = now_us
+        p = self.sensor.read()
+        self.p_pa = p
+        self.ref_pa = ref_pa
+        self._watch(now_us, p)
+        if p > self.cfg["max_pa"] and not self.faults & (F_SENSOR | F_STUCK):
+            self.faults |= F_OVER
+            self.timer.abort()
+            self.experiment.abort()
+            self._drive(DISCHARGE)
+            return self.out
+        if self.faults & (F_OVER | F_SENSOR | F_STUCK | F_LEAK):
+            self.timer.abort()
+            self.experiment.abort()
+            # A leak-in (a charge valve stuck open, say) is vented: it cannot be closed off.
+            self._drive(DISCHARGE if self.faults & F_LEAK else CLOSED)
+            return self.out
+        if self.mode == PULSE:
+            bits = self.timer.update(now_us)
+            if self.timer.state == 0:
+                self.mode = CONTROL
+                self.ctl.reset()
+        elif self.mode == EXPERIMENT:
+            bits = self.experiment.update(now_us, p)
+            if self.experiment.phase == DONE:
+                self.exp_done = True
+                self.mode = CONTROL
+                self.ctl.reset()
+        else:
+            bits = self.ctl.update(now_us, p, ref_pa)
+        self._drive(bits)
+        return self.out

@@ -1,0 +1,112 @@
+# Hardware adapters.  Pins, ADCs, I2C buses and timers are injected; nothing here imports
+# machine, so the same code runs against a board's peripherals or the virtual board's shims.
+
+from shared.compat import const
+
+_SSC_I2C_MIN = const(1638)  # 10 % of 2**14: Honeywell SSC/HSC I2C output at 0 pressure
+_SSC_I2C_MAX = const(14745)  # 90 %
+_Q12 = const(12)
+
+
+class Valve:
+    # A MOSFET-driven solenoid: 1 opens.  Starts closed.
+    def __init__(self, pin):
+        if hasattr(pin, "init"):
+            pin.init(pin.OUT)
+        self.pin = pin
+        self.state = 0
+        pin.value(0)
+
+    def set(self, on):
+        v = 1 if on else 0
+        if v != self.state:
+            self.state = v
+            self.pin.value(v)
+
+
+class AnalogSSC:
+    # Honeywell SSC analog (e.g. SSCDANV015PGAA5): Vout = Vs (0.1 + 0.8 P / Pmax), ratiometric.
+    # adc.read_u16() gives 0..65535 of the ADC reference; `divider` is the count fraction that
+    # Vout = Vs reaches after any divider (1.0 when Vs, divided, equals the reference).
+    # read() returns Pa and sets .fault when the output leaves the sensor's 2.5-97.5 % band
+    # (an open or shorted wire).
+    def __init__(self, adc, range_pa, divider=1.0):
+        self.adc = adc
+        full = int(65535 * divider)
+        self.lo = full // 10
+        span = full * 8 // 10
+        self.k_q12 = (range_pa << _Q12) // span  # Pa per count, 12 fractional bits
+        self.fault_lo = full // 40
+        self.fault_hi = full * 39 // 40
+        self.counts = 0
+        self.fault = False
+
+    def read(self):
+        c = self.adc.read_u16()
+        self.counts = c
+        self.fault = c < self.fault_lo or c > self.fault_hi
+        return ((c - self.lo) * self.k_q12) >> _Q12
+
+
+class I2cSSC:
+    # Honeywell SSC/HSC I2C: 2 status bits + 14-bit counts, 1638..14745 over 0..range.
+    # Status 0 is normal; 2 (stale) and 3 (diagnostic) or a bus error (NAK) set .fault.
+    def __init__(self, i2c, address, range_pa):
+        self.i2c = i2c
+        self.address = address
+        self.k_q12 = (range_pa << _Q12) // (_SSC_I2C_MAX - _SSC_I2C_MIN)
+        self.buf = bytearray(2)  # overwritten by every read
+        self.counts = 0
+        self.status = 0
+        self.fault = False
+        self.last = 0
+
+    def read(self):
+        try:
+            self.i2c.readfrom_into(self.address, self.buf)
+        except OSError:
+            self.fault = True
+            return self.last
+        b = self.buf
+        self.status = b[0] >> 6
+        self.counts = ((b[0] & 0x3F) << 8) | b[1]
+        self.fault = self.status >= 2 or not (_SSC_I2C_MIN // 2 <= self.counts <= 16383 - _SSC_I2C_MIN // 2)
+        self.last = ((self.counts - _SSC_I2C_MIN) * self.k_q12) >> _Q12
+        return self.last
+
+
+class SerialReference:
+    # The reference the host sets with SET.
+    def __init__(self, ref_pa=0):
+        self.ref_pa = ref_pa
+
+    def read(self, now_us=0):
+        return self.ref_pa
+
+
+class AnalogReference:
+    # A potentiometer or control voltage: 0..3.3 V (0..65535) maps onto 0..max_pa.
+    def __init__(self, adc, max_pa):
+        self.adc = adc
+        self.k_q12 = (max_pa << _Q12) // 65535
+
+    def read(self, now_us=0):
+        return (self.adc.read_u16() * self.k_q12) >> _Q12
+
+
+class Buttons:
+    # Two push buttons to ground (pull-ups): grip and release presets.  The last press wins.
+    def __init__(self, grip_pin, release_pin, grip_pa, release_pa):
+        for p in (grip_pin, release_pin):
+            if hasattr(p, "init"):
+                p.init(p.IN, p.PULL_UP)
+        self.grip_pin, self.release_pin = grip_pin, release_pin
+        self.grip_pa, self.release_pa = grip_pa, release_pa
+        self.ref = release_pa
+
+    def read(self, now_us=0):
+        if self.grip_pin.value() == 0:
+            self.ref = self.grip_pa
+        elif self.release_pin.value() == 0:
+            self.ref = self.release_pa
+        return self.ref

@@ -1,0 +1,161 @@
+# A fake machine module, a tank "plant" behind its ADC, a fake serial line and a scratch store
+# directory, so the firmware can be exercised on CPython and on both MicroPython ports.
+
+import os
+
+from firmware.app import Board
+from firmware.store import Store
+
+
+
+class World:
+    # What the fake pins and ADC see: a rigid tank that the valve pins fill and vent.
+    def __init__(self, p_pa=0, charge_pin=2, discharge_pin=3, rate_pa_per_ms=400):
+        self.pins = {}
+        self.p = p_pa
+        self.charge_pin = charge_pin
+        self.discharge_pin = discharge_pin
+        self.rate = rate_pa_per_ms
+        self.forced = None  # ADC counts to report instead of the tank's (a sensor fault)
+        self.leak = 0  # Pa per ms flowing in regardless of the valves
+        self.t = 0
+        self.opened = 0  # valve openings seen (0 -> 1 edges)
+
+    def counts(self):
+        if self.forced is not None:
+            return self.forced
+        c = 6553 + (self.p * 507) // 1000  # 52428 counts per 103421 Pa, kept a small int
+        return max(0, min(65535, c))
+
+    def advance_ms(self):
+        if self.pins.get(self.charge_pin):
+            self.p += self.rate
+        if self.pins.get(self.discharge_pin):
+            self.p -= self.rate if self.p > self.rate else self.p
+        self.p += self.leak
+        self.t += 1000
+
+
+def make_machine(world):
+    class Pin:
+        OUT = 1
+        IN = 0
+        PULL_UP = 1
+
+        def __init__(self, n, mode=0, pull=None, value=None):
+            self.n = n
+            if value is not None:
+                self.value(value)
+
+        def init(self, *args):
+            pass
+
+        def value(self, v=None):
+            if v is None:
+                return world.pins.get(self.n, 1)
+            if v and not world.pins.get(self.n):
+                world.opened += 1
+            world.pins[self.n] = v
+
+    class ADC:
+        def __init__(self, pin):
+            self.n = pin.n
+
+        def read_u16(self):
+            return world.counts()
+
+    class Machine:
+        pass
+
+    m = Machine()
+    m.Pin = Pin
+    m.ADC = ADC
+    return m
+
+
+class FakeSerial:
+    def __init__(self):
+        self.rx = bytearray()
+        self.lines = []
+
+    def send(self, text):
+        self.rx.extend(text if isinstance(text, (bytes, bytearray)) else text.encode())
+
+    def any(self):
+        return len(self.rx) > 0
+
+    def read_byte(self):
+        b = self.rx[0]
+        self.rx = self.rx[1:]
+        return b
+
+    def write(self, line):
+        self.lines.append(line)
+
+
+class FakeClock:
+    def __init__(self, world):
+        self.world = world
+
+    def ticks_us(self):
+        return self.world.t
+
+    def sleep_until(self, t):
+        pass
+
+
+_dirs = [0]
+
+
+def scratch_store():
+    _dirs[0] += 1
+    path = "/tmp/pneu-fw-%d-%d" % (id(_dirs) % 100000, _dirs[0])
+    try:
+        os.mkdir(path)
+    except OSError:
+        for name in os.listdir(path):
+            os.remove(path + "/" + name)
+    return Store(path)
+
+
+def write_file(store, name, data):
+    f = open(store.path(name), "wb" if isinstance(data, (bytes, bytearray)) else "w")
+    f.write(data)
+    f.close()
+
+
+def boot(config_text, lut=None, world=None):
+    # A booted board on the fake machine; returns (board, world, serial).
+    world = world or World()
+    store = scratch_store()
+    if config_text is not None:
+        write_file(store, "config.json", config_text)
+    if lut is not None:
+        write_file(store, "lut0.bin", lut)
+    serial = FakeSerial()
+    board = Board(make_machine(world), store, FakeClock(world), serial)
+    return board, world, serial
+
+
+def run_ms(board, world, ms):
+    for _ in range(ms):
+        board.step(world.t)
+        world.advance_ms()
+
+
+def ask(board, world, serial, line, ms=2):
+    # Send one request, run the loop, return the lines written since.
+    n = len(serial.lines)
+    serial.send(line + "\n")
+    run_ms(board, world, ms)
+    return serial.lines[n:]
+
+
+CONFIG = """{
+  "board": "pico",
+  "limits": {"max_kpa": 80.0, "min_kpa": -5.0, "max_on_ms": 3000},
+  "channels": [{"charge_pin": 2, "discharge_pin": 3,
+                "sensor": {"type": "analog", "adc": 0, "range_kpa": 103.421},
+                "lut": "lut0.bin", "controller": "inverse",
+                "reference": {"source": "serial", "initial_kpa": 0}}]
+}"""

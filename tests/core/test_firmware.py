@@ -1,0 +1,168 @@
+# The firmware on a fake machine: boot, protocol, faults, uploads.  Runs on all interpreters.
+
+from binascii import crc32, hexlify
+
+from shared.protocol import parse_reply
+from tests.core.fakes import CONFIG, ask, boot, run_ms
+from tests.core.fixtures import Lcg, locked, synthetic_blob
+
+
+def reply(lines):
+    replies = [ln for ln in lines if not ln.startswith("T ") and not ln.startswith("#")]
+    assert len(replies) == 1, replies
+    return parse_reply(replies[0])
+
+
+def test_hello():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ok, kind, f = reply(ask(board, world, serial, "HELLO"))
+    assert ok and kind == "hello"
+    assert f["proto"] == "1" and f["board"] == "pico" and f["channels"] == "1" and f["fw"]
+
+
+def test_every_malformed_line_gets_err_and_no_valve_moves():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 off")
+    rng = Lcg(5)
+    bad = ["", "FOO", "SET", "SET 0", "SET x 100", "SET 9 100", "SET 0 1e3", "PULSE 0 sideways 100",
+           "PULSE 0 charge -5", "PULSE 0 charge 99999999", "EXP 0 charge", "CTRL 0 pid", "LUT 0 DATA 0 00",
+           "LUT 0 END", "STREAM fast", "READ 7", "HELLO there", "stop now"]
+    for k in range(300):
+        if k < len(bad):
+            line = bad[k].encode()
+        else:
+            line = bytes(rng.below(256) for _ in range(1 + rng.below(40)))
+            line = line.replace(b"\n", b"").replace(b"\x03", b"")
+        n = len(serial.lines)
+        serial.send(line + b"\n")
+        run_ms(board, world, 1)
+        out = serial.lines[n:]
+        assert len(out) == 1 and out[0].startswith("ERR "), (line, out)
+    assert world.opened == 0
+    ok, kind, _ = reply(ask(board, world, serial, "HELLO"))
+    assert ok and kind == "hello"
+
+
+def test_over_long_line_is_refused():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ok, code, _ = reply(ask(board, world, serial, "SET 0 " + "1" * 400))
+    assert not ok and code == "TOOLONG"
+
+
+def test_set_reference_drives_the_inverse_controller():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ok, kind, f = reply(ask(board, world, serial, "SET 0 20000"))
+    assert ok and f["ref_pa"] == "20000"
+    run_ms(board, world, 200)
+    assert world.p > 5000 and world.opened >= 1
+
+
+def test_over_pressure_vents_and_latches():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 off")
+    world.leak = 300
+    run_ms(board, world, 400)
+    assert world.pins[3] == 1 or world.p <= 80000 + 300 * 2
+    ok, kind, f = reply(ask(board, world, serial, "READ 0"))
+    assert "over" in f["fault"]
+    world.leak = 0
+    run_ms(board, world, 300)
+    ok, code, _ = reply(ask(board, world, serial, "SET 0 1000"))
+    assert not ok and code == "FAULT"
+    ok, kind, _ = reply(ask(board, world, serial, "CLEAR 0"))
+    assert ok
+
+
+def test_sensor_fault_closes_the_valves():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "SET 0 30000")
+    run_ms(board, world, 5)
+    world.forced = 0  # open wire
+    run_ms(board, world, 3)
+    assert world.pins.get(2, 0) == 0 and world.pins.get(3, 0) == 0
+    ok, kind, f = reply(ask(board, world, serial, "READ 0"))
+    assert "sensor" in f["fault"]
+
+
+def test_missing_lut_keeps_the_channel_closed():
+    board, world, serial = boot(CONFIG, None)
+    assert any("no file lut0.bin" in ln for ln in serial.lines)
+    ok, code, msg = reply(ask(board, world, serial, "CTRL 0 inverse"))
+    assert not ok and code == "NOLUT"
+    ask(board, world, serial, "SET 0 30000", ms=100)
+    assert world.opened == 0
+
+
+def test_bad_config_reports_and_stays_safe():
+    for text, needle in (("{", "not valid JSON"), ('{"board": "pico"}', "missing key 'limits'"),
+                         (CONFIG.replace('"discharge_pin": 3', '"discharge_pin": 2'), "already used"),
+                         (CONFIG.replace('"max_kpa": 80.0', '"max_kpa": "high"'), "must be a number")):
+        board, world, serial = boot(text, synthetic_blob())
+        assert any(needle in ln for ln in serial.lines), (needle, serial.lines)
+        ok, kind, f = reply(ask(board, world, serial, "STATUS"))
+        assert ok and f["channels"] == "0" and f["problems"] == "1"
+        assert world.opened == 0
+
+
+def test_lut_upload_in_chunks():
+    board, world, serial = boot(CONFIG, None)
+    blob = synthetic_blob(settle_ms=700)
+    ok, _, _ = reply(ask(board, world, serial, "LUT 0 BEGIN %d %d" % (len(blob), crc32(blob) & 0xFFFFFFFF)))
+    assert ok
+    for off in range(0, len(blob), 64):
+        ok, _, f = reply(ask(board, world, serial, "LUT 0 DATA %d %s" % (off, hexlify(blob[off:off + 64]).decode())))
+        assert ok
+    ok, kind, f = reply(ask(board, world, serial, "LUT 0 END"))
+    assert ok and f["installed"] == str(len(blob)) and f["settle_ms"] == "700"
+    ok, kind, _ = reply(ask(board, world, serial, "CTRL 0 inverse"))
+    assert ok
+    f = open(board.store.path("lut0.bin"), "rb")
+    assert f.read() == blob
+    f.close()
+
+
+def test_lut_upload_with_bad_crc_changes_nothing():
+    board, world, serial = boot(CONFIG, None)
+    blob = synthetic_blob()
+    reply(ask(board, world, serial, "LUT 0 BEGIN %d %d" % (len(blob), 12345)))
+    for off in range(0, len(blob), 64):
+        ask(board, world, serial, "LUT 0 DATA %d %s" % (off, hexlify(blob[off:off + 64]).decode()))
+    ok, code, _ = reply(ask(board, world, serial, "LUT 0 END"))
+    assert not ok and code == "CRC"
+    assert board.channels[0].lut is None
+
+
+def test_experiment_replies_when_settled():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 off")
+    n = len(serial.lines)
+    serial.send("EXP 0 charge 20000\n")
+    run_ms(board, world, 3000)
+    ok, kind, f = reply(serial.lines[n:])
+    assert ok and kind == "exp"
+    assert int(f["after"]) - int(f["before"]) > 7000  # 20 ms at 400 Pa/ms, minus the sensor's steps
+    assert int(f["rig_ms"]) >= 500
+
+
+def test_stop_closes_everything():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "SET 0 50000", ms=5)
+    assert world.pins.get(2) == 1
+    ok, kind, _ = reply(ask(board, world, serial, "STOP", ms=1))
+    assert ok and world.pins.get(2) == 0 and world.pins.get(3) == 0
+
+
+def test_channel_tick_allocates_nothing():
+    board, world, serial = boot(CONFIG, synthetic_blob(settle_ms=100))
+    ch = board.channels[0]
+
+    def ticks():
+        t = world.t
+        for k in range(3000):
+            ch.tick(t, 30000 if (k // 500) % 2 else 10000)
+            world.advance_ms()
+            t = world.t
+        return ch.out
+
+    ticks()
+    assert locked(ticks) >= 0

@@ -1,0 +1,152 @@
+"""`make flash`: compile the board code with mpy-cross and copy it to a board with mpremote.
+
+    python host/flash.py --port /dev/ttyACM0 [--board pico] [--lut lut.bin ...] [--config FILE]
+
+Bytecode (.mpy) is used when the board's MicroPython reads the mpy-cross output version, and
+plain .py otherwise.  main.py stays .py (MicroPython runs it by that name).  The config and
+LUT blobs go alongside; then the board is reset, so it boots into the new firmware.
+"""
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BUILD = ROOT / "build" / "board"
+BOARD_PACKAGES = ("shared", "firmware")
+CONFIGS = {"pico": ROOT / "firmware/config.json", "esp32": ROOT / "firmware/config-esp32.json"}
+TIMEOUT_S = 60
+
+
+class FlashError(Exception):
+    pass
+
+
+def tool(name):
+    here = Path(sys.executable).parent / name
+    return str(here) if here.exists() else shutil.which(name)
+
+
+def board_sources():
+    for pkg in BOARD_PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            rel = path.relative_to(ROOT)
+            if rel == Path("firmware/main.py"):
+                continue
+            yield path, rel
+
+
+def mpy_cross_version():
+    """(major, minor) of the .mpy that mpy-cross writes, or None without mpy-cross."""
+    exe = tool("mpy-cross")
+    if not exe:
+        return None
+    out = subprocess.run([exe, "--version"], capture_output=True, text=True).stdout
+    m = re.search(r"mpy v(\d+)\.(\d+)", out)
+    return (int(m.group(1)), int(m.group(2))) if m else None
+
+
+def build(dest=BUILD, bytecode=True, board="pico"):
+    """Lay out the board's file system in dest: .mpy (or .py), main.py and config.json."""
+    if dest.exists():
+        shutil.rmtree(dest)
+    exe = tool("mpy-cross") if bytecode else None
+    for src, rel in board_sources():
+        out = dest / rel
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if exe:
+            r = subprocess.run([exe, "-o", str(out.with_suffix(".mpy")), "-s", str(rel), str(src)],
+                               capture_output=True, text=True)
+            if r.returncode != 0:
+                raise FlashError(f"mpy-cross rejects {rel}: {r.stderr.strip()}")
+        else:
+            shutil.copy(src, out)
+    shutil.copy(ROOT / "firmware/main.py", dest / "main.py")
+    shutil.copy(CONFIGS[board], dest / "config.json")
+    return dest
+
+
+def mpremote(port, *args, check=True):
+    exe = tool("mpremote")
+    if not exe:
+        raise FlashError("mpremote is not installed (make venv)")
+    try:
+        r = subprocess.run([exe, "connect", port, *args], capture_output=True, text=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise FlashError(f"the board on {port} did not answer mpremote within {TIMEOUT_S} s") from None
+    if check and r.returncode != 0:
+        msg = (r.stderr.strip() or r.stdout.strip()).splitlines()
+        raise FlashError(f"mpremote {' '.join(args[:2])} failed on {port}: {msg[-1] if msg else 'no output'}")
+    return r.stdout
+
+
+WIPE = """
+import os
+def rm(p):
+    try:
+        st = os.stat(p)
+    except OSError:
+        return
+    if st[0] & 0x4000:
+        for n in os.listdir(p):
+            rm(p + '/' + n)
+        os.rmdir(p)
+    else:
+        os.remove(p)
+for p in ('shared', 'firmware'):
+    rm(p)
+print(sys.implementation._mpy & 0xff, (sys.implementation._mpy >> 8) & 3)
+"""
+
+
+def flash(port, board="pico", luts=(), config=None, log=print):
+    if not os.path.exists(port) and not port.startswith(("socket://", "rfc2217://")):
+        raise FlashError(f"no board at {port}: plug one in, or pass PORT=/dev/ttyACMx (or a virtual board's pty)")
+    out = mpremote(port, "exec", "import sys\n" + WIPE)
+    words = out.split()
+    board_mpy = (int(words[-2]), int(words[-1])) if len(words) >= 2 and words[-1].isdigit() else None
+    cross = mpy_cross_version()
+    bytecode = cross is not None and board_mpy is not None and board_mpy[0] == cross[0] and board_mpy[1] <= cross[1]
+    dest = build(bytecode=bytecode, board=board)
+    if config:
+        shutil.copy(config, dest / "config.json")
+    for k, lut in enumerate(luts):
+        shutil.copy(lut, dest / f"lut{k}.bin")
+    log(f"flashing {port}: {'bytecode (mpy v%d.%d)' % cross if bytecode else 'source .py'}, "
+        f"{sum(1 for _ in dest.rglob('*') if _.is_file())} files")
+    cwd = os.getcwd()
+    try:
+        os.chdir(dest)
+        names = sorted(p.name for p in dest.iterdir())
+        mpremote(port, "fs", "cp", "-r", *names, ":")
+    finally:
+        os.chdir(cwd)
+    mpremote(port, "reset", check=False)
+    log(f"flashed {port}; the board has been reset")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="host/flash.py", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--port", required=True)
+    ap.add_argument("--board", choices=sorted(CONFIGS), default="pico")
+    ap.add_argument("--lut", action="append", default=[], help="LUT blob for channel 0, 1, ... (repeat)")
+    ap.add_argument("--config", help="config.json to install instead of the board's default")
+    args = ap.parse_args(argv)
+    for f in args.lut + ([args.config] if args.config else []):
+        if not os.path.isfile(f):
+            print(f"error: no such file {f}", file=sys.stderr)
+            return 2
+    try:
+        flash(args.port, args.board, args.lut, args.config)
+    except FlashError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

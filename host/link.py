@@ -1,0 +1,139 @@
+"""The host side of the serial protocol (shared/protocol.py): a client and the serial rig.
+
+``Link`` opens a port with pyserial (``serial_for_url``, exclusively), checks ``HELLO``, and
+sends one request at a time, waiting for its one reply.  ``SerialRig`` runs calibration
+experiments on a board through it, so host/calibrate.py works the same on a real board, a
+virtual one, or in-process.
+"""
+
+import errno
+import time
+from binascii import crc32, hexlify
+
+import serial
+
+from host.rig import Rig, Sample
+from shared import protocol as P
+from shared.valves import CHARGE
+
+KNOWN_PROTOCOLS = (1,)
+
+
+class LinkError(Exception):
+    """The link failed (port, timeout, protocol); str() is the one-line message."""
+
+
+class BoardError(LinkError):
+    """The board answered ERR."""
+
+    def __init__(self, code, message):
+        super().__init__(f"board refused: {code} {message}")
+        self.code = code
+
+
+class Link:
+    def __init__(self, port, timeout_s=3.0):
+        self.port = port
+        try:
+            self.ser = serial.serial_for_url(port, baudrate=115200, timeout=0.05, exclusive=True)
+        except serial.SerialException as e:
+            no = getattr(e, "errno", None)
+            text = str(e)
+            if no in (errno.EBUSY, errno.EAGAIN, errno.EWOULDBLOCK) or "exclusively lock" in text:
+                raise LinkError(f"port {port} is busy: another program has it open") from None
+            if no == errno.ENOENT or "No such file" in text or "could not open port" in text:
+                raise LinkError(f"cannot open {port}: no such port") from None
+            raise LinkError(f"cannot open {port}: {text}") from None
+        self.buf = b""
+        self.hello = self.request("HELLO", timeout_s=timeout_s)
+        proto = int(self.hello.get("proto", "0"))
+        if proto not in KNOWN_PROTOCOLS:
+            self.close()
+            raise LinkError(f"the board on {port} speaks protocol {proto} (firmware {self.hello.get('fw')}); "
+                            f"this host knows {', '.join(map(str, KNOWN_PROTOCOLS))}: update one of them")
+
+    def _line(self, deadline):
+        while b"\n" not in self.buf:
+            if time.monotonic() > deadline:
+                return None
+            try:
+                chunk = self.ser.read(512)
+            except (serial.SerialException, OSError) as e:
+                raise LinkError(f"lost the board on {self.port}: {e}") from None
+            self.buf += chunk
+        line, self.buf = self.buf.split(b"\n", 1)
+        return line.decode(errors="replace").strip()
+
+    def request(self, line, timeout_s=3.0):
+        """Send one request line; return the reply's fields (BoardError on ERR)."""
+        try:
+            self.ser.write(line.encode() + b"\n")
+        except (serial.SerialException, OSError) as e:
+            raise LinkError(f"lost the board on {self.port}: {e}") from None
+        deadline = time.monotonic() + timeout_s
+        while True:
+            reply = self._line(deadline)
+            if reply is None:
+                raise LinkError(f"the board on {self.port} did not answer {line.split()[0]} within {timeout_s:g} s")
+            if not reply or reply.startswith(P.TELEMETRY) or reply.startswith("#") or reply.startswith(">"):
+                continue  # telemetry, boot notes, or REPL echo: not a reply
+            try:
+                ok, kind, fields = P.parse_reply(reply)
+            except P.ProtocolError:
+                continue
+            if not ok:
+                raise BoardError(kind, fields)
+            return fields
+
+    def telemetry(self, timeout_s=1.0):
+        """The next telemetry line's fields (None on timeout)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            line = self._line(deadline)
+            if line is None:
+                return None
+            if line.startswith(P.TELEMETRY):
+                return dict(w.split("=", 1) for w in line[len(P.TELEMETRY):].split() if "=" in w)
+
+    def upload_lut(self, channel, blob):
+        """Send a LUT blob in CRC-checked chunks; the board verifies and stores it atomically."""
+        self.request(P.request("LUT", channel, "BEGIN", len(blob), crc32(blob) & 0xFFFFFFFF))
+        for off in range(0, len(blob), P.LUT_CHUNK):
+            self.request(P.request("LUT", channel, "DATA", off, hexlify(blob[off:off + P.LUT_CHUNK]).decode()))
+        return self.request(P.request("LUT", channel, "END"), timeout_s=10.0)
+
+    def close(self):
+        try:
+            self.ser.close()
+        except Exception:
+            pass
+
+
+class SerialRig(Rig):
+    """Calibration experiments run by the board (EXP); the host only asks and waits."""
+
+    def __init__(self, port, channel=0, timeout_s=120.0):
+        self.link = Link(port)
+        self.channel = channel
+        self.timeout_s = timeout_s
+        n = int(self.link.hello.get("channels", "0"))
+        if not 0 <= channel < n:
+            self.link.close()
+            raise LinkError(f"the board on {port} has {n} channel(s); --channel {channel} does not exist")
+        self.link.request(P.request("CTRL", channel, "off"))
+
+    def info(self):
+        h = self.link.hello
+        st = self.link.request("STATUS")
+        return {"rig": f"serial:{self.link.port}", "plant": f"board:{h.get('board')}", "plant_args": "",
+                "orifice_mm": "", "supply_kpa": st.get("supply_kpa", ""), "firmware": h.get("fw", "")}
+
+    def experiment(self, valve, on_us, target_pa=None):
+        name = "charge" if valve == CHARGE else "discharge"
+        args = [self.channel, name, on_us] + ([target_pa] if target_pa is not None else [])
+        f = self.link.request(P.request("EXP", *args), timeout_s=self.timeout_s)
+        return Sample(valve, on_us, target_pa, int(f["before"]), int(f["after"]), int(f["peak"]),
+                      int(f["settle_ms"]), int(f["status"]), int(f["rig_ms"]))
+
+    def close(self):
+        self.link.close()

@@ -1,0 +1,170 @@
+# The virtual board's `machine` module, for the MicroPython unix port (which has none).
+# Pin, ADC, I2C, Timer and WDT talk to the simulated plant in the supervising sim.board process
+# through two FIFOs; time is virtual and advances only when the firmware sleeps, so a 3 s
+# settle costs no 3 s of wall time.  Not board code: it stands in for the silicon.
+#
+# Wire protocol (fixed-size little-endian records, one each way per clock advance):
+#   shim -> plant  <q t_us> <I pin bits>            t_us = -1: reset (then the pin bits are 0)
+#   plant -> shim  <H adc0> <H adc1> <H adc2> <H i2c word for address 0x28 + k, k = 0..7>
+#                  (an I2C word of 0xFFFF: the device does not acknowledge)
+
+import os
+import struct
+import sys
+
+_DIR = os.getenv("PNEU_VBOARD_DIR")
+_REQ = "<qI"
+_REP = "<11H"
+_REP_SIZE = 22
+_I2C_BASE = 0x28
+
+_state = {"t": 0, "pins": 0, "adc": [0, 0, 0], "i2c": [0xFFFF] * 8, "timers": [], "wdt": None, "out": None,
+          "inp": None, "rep": bytearray(_REP_SIZE)}
+
+
+def _link():
+    if _state["out"] is None:
+        _state["out"] = open(_DIR + "/to_plant", "wb")
+        _state["inp"] = open(_DIR + "/from_plant", "rb")
+    return _state["out"], _state["inp"]
+
+
+def _advance(t_us):
+    out, inp = _link()
+    out.write(struct.pack(_REQ, t_us, _state["pins"]))  # unbuffered on the unix port
+    rep = _state["rep"]
+    if inp.readinto(rep) != _REP_SIZE:
+        sys.exit(0)  # the supervisor went away
+    words = struct.unpack(_REP, rep)
+    _state["adc"][0], _state["adc"][1], _state["adc"][2] = words[0], words[1], words[2]
+    for k in range(8):
+        _state["i2c"][k] = words[3 + k]
+    _state["t"] = t_us
+    for tm in _state["timers"]:
+        if tm.period_us and t_us - tm.last >= tm.period_us:
+            tm.last = t_us
+            tm.callback(tm)
+    w = _state["wdt"]
+    if w is not None and t_us - w.fed > w.timeout_us:
+        _reset("watchdog: %d ms without a feed" % ((t_us - w.fed) // 1000))
+
+
+def _reset(why):
+    # The supervisor restarts the interpreter, which then runs main.py (a hard reset).
+    sys.stdout.write("# reset: %s\n" % why)
+    out, inp = _link()
+    out.write(struct.pack(_REQ, -1, 0))
+    inp.readinto(_state["rep"])  # never answered: the process is replaced
+    sys.exit(0)
+
+
+class VirtualClock:
+    def ticks_us(self):
+        return _state["t"]
+
+    def sleep_until(self, t_us):
+        if t_us > _state["t"]:
+            _advance(t_us)
+
+
+def virtual_clock():
+    if _state["out"] is None:
+        _advance(0)
+    return VirtualClock()
+
+
+class Pin:
+    IN = 0
+    OUT = 1
+    PULL_UP = 1
+    PULL_DOWN = 2
+
+    def __init__(self, n, mode=-1, pull=None, value=None):
+        self.n = n
+        if value is not None:
+            self.value(value)
+
+    def init(self, *args, **kwargs):
+        pass
+
+    def value(self, v=None):
+        bit = 1 << self.n
+        if v is None:
+            return 1 if _state["pins"] & bit else 0
+        if v:
+            _state["pins"] |= bit
+        else:
+            _state["pins"] &= ~bit
+
+    def on(self):
+        self.value(1)
+
+    def off(self):
+        self.value(0)
+
+
+_ADC_GPIO = {26: 0, 27: 1, 28: 2}
+
+
+class ADC:
+    def __init__(self, pin):
+        n = pin.n if isinstance(pin, Pin) else pin
+        self.k = _ADC_GPIO.get(n, n)
+
+    def read_u16(self):
+        return _state["adc"][self.k]
+
+
+class I2C:
+    def __init__(self, bus, sda=None, scl=None, freq=400000):
+        self.bus = bus
+
+    def readfrom_into(self, address, buf):
+        k = address - _I2C_BASE
+        word = _state["i2c"][k] if 0 <= k < 8 else 0xFFFF
+        if word == 0xFFFF:
+            raise OSError(19)  # ENODEV: the device did not acknowledge
+        buf[0] = (word >> 8) & 0xFF
+        buf[1] = word & 0xFF
+
+
+class Timer:
+    PERIODIC = 1
+    ONE_SHOT = 0
+
+    def __init__(self, ident=-1):
+        self.period_us = 0
+        self.callback = None
+        self.last = _state["t"]
+
+    def init(self, period=0, mode=1, callback=None):
+        self.period_us = period * 1000
+        self.callback = callback
+        self.last = _state["t"]
+        _state["timers"].append(self)
+
+    def deinit(self):
+        if self in _state["timers"]:
+            _state["timers"].remove(self)
+
+
+class WDT:
+    def __init__(self, id=0, timeout=5000):
+        self.timeout_us = timeout * 1000
+        self.fed = _state["t"]
+        _state["wdt"] = self
+
+    def feed(self):
+        self.fed = _state["t"]
+
+
+def reset():
+    _reset("machine.reset()")
+
+
+def soft_reset():
+    _reset("machine.soft_reset()")
+
+
+def idle():
+    pass

@@ -8,7 +8,11 @@ PY     := $(BIN)/python
 STAMP  := $(VENV)/.installed
 NODE_STAMP := node_modules/.installed
 
-.PHONY: venv test demo bench clean
+.PHONY: venv test test-mpy test-wasm demo bench flash clean
+
+PORT  ?= /dev/ttyACM0
+BOARD ?= pico
+LUT   ?= $(wildcard lut0.bin)
 
 venv: $(STAMP) $(NODE_STAMP)
 
@@ -24,6 +28,15 @@ $(NODE_STAMP): package.json package-lock.json
 
 test: venv
 	$(PY) -m pytest -q
+
+test-mpy: venv
+	MICROPYPATH=$(CURDIR):.frozen $(BIN)/micropython tests/core/runner.py
+
+test-wasm: venv
+	node tests/wasm/run.mjs tests/core/runner.py
+
+flash: venv
+	$(PY) host/flash.py --port $(PORT) --board $(BOARD) $(foreach f,$(LUT),--lut $(f))
 
 demo: venv
 	$(PY) -m sim.demo

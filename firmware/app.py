@@ -91,6 +91,7 @@ class Board:
         name = self.cfg["board"] if self.channels else "unconfigured"
         self.server = Server(self.channels, self.serial.write, name, self.store, self._on_stop)
         self.server.problems = self.problems
+        self.server.supply = self.supply
         for p in self.problems:
             self.serial.write("# boot: " + p)
         self.tick_us = self.cfg["tick_us"] if self.channels else 1000

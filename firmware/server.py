@@ -28,6 +28,7 @@ class Server:
         self.next_stream = 0
         self.upload = None  # (channel, bytearray, crc) during a LUT upload
         self.problems = []  # boot problems (config, tables), reported by STATUS
+        self.supply = None  # the receiver sensor, when the board has one
         self.now = 0
 
     # -- input -----------------------------------------------------------------------------
@@ -136,6 +137,8 @@ class Server:
 
     def cmd_status(self, args):
         pairs = [("channels", len(self.channels)), ("problems", len(self.problems))]
+        if self.supply is not None:
+            pairs.append(("supply_pa", self.supply.read()))
         for k, text in enumerate(self.problems):
             pairs.append(("problem%d" % k, text.replace(" ", "_")))
         for c in self.channels:
@@ -193,6 +196,8 @@ class Server:
             if self.store is not None:
                 self.store.write(ch.lut_name, bytes(data), Lut)
             ch.set_lut(lut)
+            tag = "channel %d:" % ch.index
+            self.problems[:] = [p for p in self.problems if not p.startswith(tag)]
             return P.ok("lut", (("ch", ch.index), ("installed", len(data)), ("settle_ms", lut.header["settle_ms"])))
         raise P.ProtocolError(P.BADARG, "usage: " + P.COMMANDS["LUT"][2])
 

@@ -89,13 +89,19 @@ def parse_args(argv):
     ap.add_argument("--out", default="lut.bin", help="LUT blob to write (default lut.bin)")
     ap.add_argument("--raw", help="raw samples CSV (default: next to --out, .csv)")
     ap.add_argument("--resume", action="store_true", help="continue the sweep recorded in --raw")
+    ap.add_argument("--budget", type=int, help="at most this many experiments (fast plan; default 460)")
+    ap.add_argument("--timeout", type=float, default=90.0, help="seconds to wait for one experiment (--port)")
+    ap.add_argument("--install", action="store_true", help="upload the new table to the board (--port only)")
     ap.add_argument("--t-max", type=float, help="valve maximum on-time, s (default: the paper's for the orifice)")
     ap.add_argument("--holdout", type=int, default=40, help="random held-out pulses to check the table (default 40)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the held-out pulses")
     ap.add_argument("--plot", metavar="DIR", help="write lut.png (Fig. 5 style) and forward.png there")
     ap.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
-    return ap.parse_args(argv)
+    args = ap.parse_args(argv)
+    if args.install and not args.port:
+        ap.error("--install needs --port (a board to install the table on)")
+    return args
 
 
 def main(argv=None):
@@ -106,7 +112,7 @@ def main(argv=None):
     info = rig.info()
     orifice = info.get("orifice_mm") or (None if args.plant else args.orifice)
     t_max_us = int(args.t_max * 1e6) if args.t_max else t_max_for(orifice)
-    plan = make_plan(args.plan, t_max_us)
+    plan = make_plan(args.plan, t_max_us, args.budget)
     meta = {"plan": plan.name, "channel": args.channel, "t_max_us": t_max_us,
             "date": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **info}
     try:
@@ -165,6 +171,8 @@ def main(argv=None):
         from host.plots import plot_calibration
 
         summary["plots"] = [str(p) for p in plot_calibration(lut, tables, args.plot, info.get("plant", ""))]
+    if args.install:
+        summary["installed"] = rig.install(blob)
     rig.close()
     if args.json:
         print(json.dumps(summary))

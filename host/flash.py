@@ -122,7 +122,7 @@ def flash(port, board="pico", luts=(), config=None, log=print):
     try:
         os.chdir(dest)
         names = sorted(p.name for p in dest.iterdir())
-        mpremote(port, "fs", "cp", "-r", *names, ":")
+        mpremote(port, "fs", "cp", "-r", *names, ":./")
     finally:
         os.chdir(cwd)
     mpremote(port, "reset", check=False)

@@ -45,12 +45,25 @@ class Link:
                 raise LinkError(f"cannot open {port}: no such port") from None
             raise LinkError(f"cannot open {port}: {text}") from None
         self.buf = b""
-        self.hello = self.request("HELLO", timeout_s=timeout_s)
+        self.hello = self._hello(timeout_s)
         proto = int(self.hello.get("proto", "0"))
         if proto not in KNOWN_PROTOCOLS:
             self.close()
             raise LinkError(f"the board on {port} speaks protocol {proto} (firmware {self.hello.get('fw')}); "
                             f"this host knows {', '.join(map(str, KNOWN_PROTOCOLS))}: update one of them")
+
+    def _hello(self, timeout_s):
+        # A board that is still booting misses the first HELLO: ask again until timeout_s.
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                return self.request("HELLO", timeout_s=min(0.7, max(0.05, deadline - time.monotonic())))
+            except BoardError:
+                raise
+            except LinkError:
+                if time.monotonic() >= deadline:
+                    raise LinkError(f"no answer from a board on {self.port} within {timeout_s:g} s "
+                                    "(is our firmware flashed? try make flash)") from None
 
     def _line(self, deadline):
         while b"\n" not in self.buf:
@@ -125,8 +138,9 @@ class SerialRig(Rig):
     def info(self):
         h = self.link.hello
         st = self.link.request("STATUS")
+        supply = f"{int(st['supply_pa']) / 1000:.1f}" if "supply_pa" in st else ""
         return {"rig": f"serial:{self.link.port}", "plant": f"board:{h.get('board')}", "plant_args": "",
-                "orifice_mm": "", "supply_kpa": st.get("supply_kpa", ""), "firmware": h.get("fw", "")}
+                "orifice_mm": "", "supply_kpa": supply, "firmware": h.get("fw", "")}
 
     def experiment(self, valve, on_us, target_pa=None):
         name = "charge" if valve == CHARGE else "discharge"
@@ -134,6 +148,12 @@ class SerialRig(Rig):
         f = self.link.request(P.request("EXP", *args), timeout_s=self.timeout_s)
         return Sample(valve, on_us, target_pa, int(f["before"]), int(f["after"]), int(f["peak"]),
                       int(f["settle_ms"]), int(f["status"]), int(f["rig_ms"]))
+
+    def install(self, blob):
+        """Upload the table to this channel; the board checks it and stores it atomically."""
+        f = self.link.upload_lut(self.channel, blob)
+        self.link.request(P.request("CTRL", self.channel, "inverse"))
+        return f"channel {self.channel}: {f.get('installed')} bytes"
 
     def close(self):
         self.link.close()

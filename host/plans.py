@@ -180,9 +180,9 @@ def _nearest_dp(samples, on_us, p_pa, within_pa=10000):
     return min(cands, key=lambda s: abs(s.p_before_pa - p_pa)).dp_pa if cands else None
 
 
-def make_plan(name, t_max_us):
+def make_plan(name, t_max_us, budget=None):
     if name == "paper":
         return PaperPlan(t_max_us)
     if name == "fast":
-        return FastPlan(t_max_us)
+        return FastPlan(t_max_us, budget=budget) if budget else FastPlan(t_max_us)
     raise ValueError(f"unknown plan {name!r} (choose paper or fast)")

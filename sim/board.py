@@ -141,6 +141,7 @@ class VirtualBoard:
         if self.reset_reason:
             self.log(f"vboard: reset ({self.reset_reason})")
             self.reset_reason = None
+            self.raw_mode = False  # a reset leaves any REPL mode behind
             self.kill()
             self.spawn(run_main=True)
             return

@@ -1,0 +1,95 @@
+"""End to end on the virtual board: the firmware runs in the real MicroPython unix port, on a pty,
+and the real tools (make flash with mpremote, host/calibrate.py with pyserial) talk to it."""
+
+import json
+import os
+import sys
+
+import pytest
+
+from host.link import Link
+from tests.targets import ROOT, needs_micropython
+from tests.vboard import VBoard, run
+
+pytestmark = needs_micropython
+MPREMOTE = os.path.join(os.path.dirname(sys.executable), "mpremote")
+
+
+@pytest.fixture(scope="module")
+def flashed(tmp_path_factory):
+    d = tmp_path_factory.mktemp("e2e")
+    with VBoard("--orifice", "0.9", "--blank") as board:
+        r = run(["timeout", "120", "make", "-s", "flash", f"PORT={board.port}", "LUT="], timeout=150)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "flashed" in r.stdout
+        yield board, d
+
+
+def test_flash_installed_the_firmware(flashed):
+    board, _ = flashed
+    r = run(["timeout", "30", MPREMOTE, "connect", board.port, "fs", "ls", ":firmware"], timeout=40)
+    assert r.returncode == 0 and "app.mpy" in r.stdout, r.stdout + r.stderr
+    r = run(["timeout", "30", MPREMOTE, "connect", board.port, "exec", "import sys; print(sys.implementation.name)"],
+            timeout=40)
+    assert r.returncode == 0 and "micropython" in r.stdout
+    r = run(["timeout", "30", MPREMOTE, "connect", board.port, "reset"], timeout=40)
+    link = Link(board.port, timeout_s=10)
+    assert link.hello["board"] == "pico" and link.hello["proto"] == "1"
+    link.close()
+
+
+def test_calibrate_install_and_step(flashed):
+    board, d = flashed
+    r = run([sys.executable, "host/calibrate.py", "--port", board.port, "--t-max", "0.4", "--budget", "90",
+             "--holdout", "0", "--install", "--quiet", "--json", "--out", str(d / "lut.bin")], timeout=600)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["experiments"] == 90 and "installed" in summary
+    link = Link(board.port)
+    st = link.request("STATUS")
+    assert "ctrl:inverse" in st["ch0"] and "lut:ok" in st["ch0"]
+    link.request("STREAM 50")
+    link.request("SET 0 30000")
+    rows = []
+    while not rows or rows[-1][0] - rows[0][0] < 8000:
+        f = link.telemetry(10)
+        assert f is not None, "telemetry stopped"
+        rows.append((int(f["t_ms"]), int(f["p0"]), int(f["v0"])))
+    link.request("STREAM 0")
+    link.close()
+    openings = sum(1 for a, b in zip(rows, rows[1:]) if b[2] and not a[2])
+    assert openings <= 2, openings
+    assert abs(rows[-1][1] - 30000) <= 2000, rows[-1]
+
+
+def test_calibrate_errors_on_bad_ports(tmp_path):
+    r = run([sys.executable, "host/calibrate.py", "--port", "/dev/no-such-tty", "--out", str(tmp_path / "x.bin")])
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "no such port" in r.stderr
+
+
+def test_calibrate_on_a_board_without_firmware(tmp_path):
+    with VBoard("--blank") as board:
+        r = run([sys.executable, "host/calibrate.py", "--port", board.port, "--out", str(tmp_path / "x.bin")],
+                timeout=60)
+    assert r.returncode == 2 and "no answer from a board" in r.stderr and "make flash" in r.stderr
+    assert r.stderr.strip().count("\n") == 0
+
+
+def test_calibrate_on_a_busy_port(tmp_path):
+    import serial
+
+    with VBoard() as board:
+        holder = serial.Serial(board.port, exclusive=True)
+        try:
+            r = run([sys.executable, "host/calibrate.py", "--port", board.port, "--out", str(tmp_path / "x.bin")],
+                    timeout=60)
+        finally:
+            holder.close()
+    assert r.returncode == 2 and "busy" in r.stderr, r.stderr
+
+
+def test_flash_without_a_board():
+    r = run(["make", "-s", "flash", "PORT=/dev/no-such-tty", "LUT="], timeout=60)
+    assert r.returncode != 0
+    assert "no board at /dev/no-such-tty" in r.stderr

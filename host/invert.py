@@ -165,6 +165,8 @@ def settle_ms(samples):
 def build_blob(samples, t_max_us, meta, p_axis=P_AXIS, e_axis=E_AXIS):
     """The LUT blob (shared.blob layout) and the two ValveTables it was made from."""
     check_monotone(samples)
+    # A plan may calibrate past the nominal valve maximum (a slow wall); the table may use that.
+    t_max_us = max([t_max_us] + [s.on_us for s in samples if not s.status & CLIPPED])
     tables = [invert_valve(samples, v, t_max_us, p_axis, e_axis) for v in (CHARGE, DISCHARGE)]
     t_top = max(t_max_us, max(int(t.cells_us.max()) for t in tables))
     unit = max(1, -(-t_top // 65535))

@@ -9,7 +9,8 @@ pressure.
 
 ``fast`` (the default): chained experiments (each starts where the last one settled: no seek,
 no venting back) on a geometric on-time ladder that is refined where the settled change jumps
-most between neighbouring rungs, so it is densest where dP changes fastest.  A greedy walk
+most between neighbouring rungs, so it is densest where dP changes fastest, and extended past
+the nominal valve maximum while longer pulses still change the settled pressure (a slow wall).  A greedy walk
 picks, from the present pressure, the pulse that fills the emptiest (valve, on-time, pressure)
 cell and keeps the actuator inside the calibrated range.
 """
@@ -28,6 +29,7 @@ PAPER_T_MAX_US = {0.35: 5000000, 0.6: 900000, 0.9: 400000}
 DEFAULT_T_MAX_US = 5000000
 RANGE_PA = (0, 55000)
 REFINE_AT_PA = 25000
+CAP_US = 6000000  # the firmware's default maximum on-time
 
 
 @dataclass(frozen=True)
@@ -60,10 +62,11 @@ class FastPlan:
     name = "fast"
 
     def __init__(self, t_max_us, t_min_us=T_MIN_US, rungs=7, max_rungs=14, gap_pa=2500, top_pa=60000,
-                 budget=460):
+                 budget=460, cap_us=CAP_US):
         ratio = (t_max_us / t_min_us) ** (1.0 / (rungs - 1))
         self.base = [int(round(t_min_us * ratio**k)) for k in range(rungs)]
         self.max_rungs = max_rungs
+        self.cap_us = cap_us  # the ladder never grows past this on-time
         self.gap_pa = gap_pa  # refine a ladder until neighbouring rungs differ by less than this
         self.top_pa = top_pa  # never aim a pulse above this
         self.budget = budget
@@ -77,7 +80,17 @@ class FastPlan:
         samples of exactly those on-times started nearest it."""
         ladder = list(self.base)
         own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
-        while len(ladder) < self.max_rungs:
+        # Beyond the nominal valve maximum while the longest rung still keeps growing: the
+        # table must reach across the whole range from the bottom (charge) or top (discharge).
+        edge = RANGE_PA[0] if valve == CHARGE else RANGE_PA[1]
+        while ladder[-1] * 2 <= self.cap_us:
+            last, prev = _nearest_dp(own, ladder[-1], edge), _nearest_dp(own, ladder[-2], edge)
+            if last is None or prev is None or abs(last) >= 0.9 * (RANGE_PA[1] - RANGE_PA[0]):
+                break
+            if abs(last) - abs(prev) < self.gap_pa:
+                break
+            ladder.append(ladder[-1] * 2)
+        while len(ladder) < self.max_rungs + 4:
             dps = [_nearest_dp(own, t, REFINE_AT_PA) for t in ladder]
             gaps = [(abs(dps[i + 1] - dps[i]), i) for i in range(len(ladder) - 1)
                     if dps[i] is not None and dps[i + 1] is not None]

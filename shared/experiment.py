@@ -32,7 +32,7 @@ SEEK_MISS = const(4)  # the seek ran out of attempts outside its tolerance
 
 class Experiment:
     def __init__(self, sample_us=10000, slope_pa_per_s=100, min_wait_us=500000, max_wait_us=8000000,
-                 max_pa=95000, seek_tol_pa=1000, seek_tries=6):
+                 max_pa=102000, seek_tol_pa=1000, seek_tries=6):
         self.sample_us = sample_us
         # Settled: |mean(newer half) - mean(older half)| <= slope x half-window duration.
         self.thr_sum = slope_pa_per_s * _HALF * sample_us // 1000000 * _HALF

@@ -254,6 +254,34 @@ class VirtualBoard:
         shutil.rmtree(self.ipc, ignore_errors=True)
 
 
+class BoardProcess:
+    """A virtual board in a child process (for tests and the demo): ``with BoardProcess(...) as b:``."""
+
+    def __init__(self, *args):
+        self.proc = subprocess.Popen([sys.executable, "-m", "sim.board", "--pty", *map(str, args)], cwd=ROOT,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline()
+        if not line.startswith("PORT "):
+            self.close()
+            raise RuntimeError(f"virtual board did not start: {line!r} {self.proc.stderr.read()}")
+        self.port = line.split()[1]
+
+    def close(self):
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m sim.board", description=__doc__.split("\n\n")[0])
     ap.add_argument("--pty", action="store_true", help="serve on a new pty (the only transport; kept for clarity)")

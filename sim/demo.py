@@ -1,51 +1,236 @@
-"""`make demo`: the main job against the simulated rig.
+"""`make demo`: the main job against the simulated rig, end to end.
 
-For now it measures the simulated rig against the paper's physical facts for each orifice,
-prints the comparison and writes results/PLANT.md with dead-zone plots.  The calibration and
-closed-loop comparison join it as they land.
+1. A virtual board (0.9 mm) is started, flashed with `make flash`'s installer, calibrated over
+   serial by host/calibrate.py, given its table, and asked for a reference step; the telemetry
+   shows how it settled.
+2. Each orifice (0.35, 0.6, 0.9 mm) is calibrated in-process with the fast plan (cached in
+   results/cache), and hysteresis, inverse and pid-pwm run the paper's three test signals,
+   with the oracle (the physical limit) on the step signals.
+3. results/TABLE.md puts the figures beside the paper's Table II; results/*.png are the
+   response plots (Figs. 7-9) and the tables (Fig. 5).
 """
 
+import json
+import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from sim import characterize as ch
-from sim.plant import Plant, available_orifices
+from shared.lut import Lut
+from sim.evaluate import calibrated_lut, evaluate
 
-RESULTS = Path("results")
-PAPER_TABLE_I = {"0.35": (1.38, 0.62), "0.6": (7.74, 3.47), "0.9": (14.42, 6.56)}
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "results"
+ORIFICES = (0.35, 0.6, 0.9)
+SIGNALS = ("large-step", "small-step", "dynamic")
+CONTROLLERS = ("hysteresis", "inverse", "pid-pwm", "oracle")
+BOARD_BUDGET = 150  # experiments of the over-serial calibration (a quick plan; the in-process one is full)
+
+# The paper's Table II: (RMSE, SS RMSE, switches) per orifice, signal, controller.
+PAPER = {
+    (0.35, "large-step"): {"hysteresis": (14.77, 0.22, 7), "inverse": (14.56, 0.49, 9)},
+    (0.35, "small-step"): {"hysteresis": (1.58, 0.96, 18), "inverse": (1.14, 0.45, 37)},
+    (0.35, "dynamic"): {"hysteresis": (3.17, 0.70, 358), "inverse": (3.45, 1.07, 785)},
+    (0.6, "large-step"): {"hysteresis": (6.14, 0.98, 7), "inverse": (6.30, 1.90, 12)},
+    (0.6, "small-step"): {"hysteresis": (1.36, 1.29, 18), "inverse": (1.01, 0.93, 26)},
+    (0.6, "dynamic"): {"hysteresis": (3.37, 3.41, 211), "inverse": (2.04, 2.12, 670)},
+    (0.9, "large-step"): {"hysteresis": (5.73, 4.20, 6), "inverse": (4.51, 1.85, 9)},
+    (0.9, "small-step"): {"hysteresis": (5.22, 5.21, 7), "inverse": (1.00, 0.98, 26)},
+    (0.9, "dynamic"): {"hysteresis": (7.18, 7.16, 103), "inverse": (3.34, 3.32, 425)},
+}
+
+
+def say(msg):
+    print(msg, flush=True)
+
+
+def _calibrate(orifice):
+    return orifice, calibrated_lut(orifice, None, None)
+
+
+def _run(job):
+    orifice, signal, controller = job
+    blob = (RESULTS / "cache" / f"lut-{orifice:g}.bin").read_bytes() if controller == "inverse" else None
+    res, run = evaluate(controller, signal, orifice, lut_blob=blob)
+    step = 5  # keep every 5th 1 ms sample for the plots
+    thin = {k: v[::step] for k, v in run.items()}
+    return job, res, thin
+
+
+def board_session(out):
+    """Flash, calibrate over serial, install and step a virtual 0.9 mm board."""
+    from host.link import Link
+    from sim.board import BoardProcess
+
+    t0 = time.monotonic()
+    try:
+        with BoardProcess("--orifice", "0.9", "--blank") as board:
+            r = subprocess.run([sys.executable, "host/flash.py", "--port", board.port], cwd=ROOT,
+                               capture_output=True, text=True, timeout=180)
+            if r.returncode:
+                raise RuntimeError(r.stderr.strip())
+            r = subprocess.run([sys.executable, "host/calibrate.py", "--port", board.port, "--budget", str(BOARD_BUDGET),
+                                "--holdout", "20", "--install", "--quiet", "--json",
+                                "--out", str(RESULTS / "board-lut.bin"), "--raw", str(RESULTS / "board-samples.csv")],
+                               cwd=ROOT, capture_output=True, text=True, timeout=1200)
+            if r.returncode:
+                raise RuntimeError(r.stderr.strip())
+            out["calibration"] = json.loads(r.stdout)
+            link = Link(board.port)
+            link.request("STREAM 50")
+            link.request("SET 0 30000")
+            rows = []
+            while not rows or rows[-1][0] - rows[0][0] < 6000:
+                f = link.telemetry(10)
+                if f is None:
+                    break
+                rows.append((int(f["t_ms"]), int(f["p0"]), int(f["v0"])))
+            link.close()
+            out["step"] = {"target_kpa": 30.0, "final_kpa": rows[-1][1] / 1000 if rows else None,
+                           "pulses": sum(1 for a, b in zip(rows, rows[1:]) if b[2] and not a[2])}
+            out["port"] = board.port
+    except Exception as e:  # the demo reports a failed board session and carries on
+        out["error"] = str(e)
+    out["wall_s"] = time.monotonic() - t0
+
+
+def fmt(x, nd=2):
+    return "-" if x is None else (f"{x:.{nd}f}" if isinstance(x, float) else str(x))
+
+
+def write_table(results, board):
+    lines = ["# Results: our simulator against the paper's Table II", "",
+             "Made by `make demo` (`python -m sim.demo`). Plant: `sim/plant.py` with `sim/plants/paper-*.toml`; "
+             "1 ms plant tick and sensing; metrics as DESIGN.md defines them (RMSE and SS RMSE in kPa, switches = "
+             "valve openings). Paper figures in brackets.", ""]
+    for d in ORIFICES:
+        lines += [f"## Orifice {d} mm", "", "| signal | controller | RMSE | SS RMSE | switches | rise 10-90 (s) | "
+                  "overshoot (kPa) | paper RMSE / SS / switches |", "|---|---|---|---|---|---|---|---|"]
+        for s in SIGNALS:
+            for c in CONTROLLERS:
+                r = results.get((d, s, c))
+                if r is None:
+                    continue
+                p = PAPER.get((d, s), {}).get(c)
+                paper = f"{p[0]} / {p[1]} / {p[2]}" if p else ""
+                lines.append(f"| {s} | {c} | {fmt(r['rmse_kpa'])} | {fmt(r['ss_rmse_kpa'])} | {r['switches']} | "
+                             f"{fmt(r.get('rise_10_90_s'), 3)} | {fmt(r.get('overshoot_kpa'), 1)} | {paper} |")
+        lines.append("")
+    lines += ["## The paper's claims, checked", "", "| claim | ours | paper | holds |", "|---|---|---|---|"]
+
+    def ratio(d, s, a="inverse", b="hysteresis"):
+        return results[(d, s, a)]["rmse_kpa"] / results[(d, s, b)]["rmse_kpa"]
+
+    for s, goal, paper in (("large-step", 0.8, 0.79), ("small-step", 0.5, 0.19), ("dynamic", 0.7, 0.47)):
+        q = ratio(0.9, s)
+        lines.append(f"| 0.9 mm {s}: inverse / hysteresis RMSE <= {goal} | {q:.2f} | {paper} | "
+                     f"{'yes' if q <= goal else 'no'} |")
+    q = ratio(0.35, "large-step")
+    lines.append(f"| 0.35 mm large-step: inverse within +-15 % of hysteresis | {q:.2f} | 0.99 | "
+                 f"{'yes' if abs(q - 1) <= 0.15 else 'no'} |")
+    for s in ("large-step", "small-step"):
+        ss = results[(0.6, s, "inverse")]["ss_rmse_kpa"]
+        lines.append(f"| 0.6 mm {s}: inverse SS RMSE <= 2 kPa | {ss:.2f} | {PAPER[(0.6, s)]['inverse'][1]} | "
+                     f"{'yes' if ss <= 2 else 'no'} |")
+    lines += ["", "Inverse over oracle (RMSE) on the step signals, the distance to the physical limit:", ""]
+    for d in ORIFICES:
+        lines.append(f"- {d} mm: large-step {ratio(d, 'large-step', 'inverse', 'oracle'):.2f}, "
+                     f"small-step {ratio(d, 'small-step', 'inverse', 'oracle'):.2f}")
+    lines += ["", "## Why a ratio misses", "",
+              "On the large steps every one-pulse-per-step controller, the oracle included, pays for the wall's "
+              "relaxation: to rise 10-90 % in 0.19 s (the paper's figure) with the mid-range compliance that makes "
+              "2-5 kPa steps reachable at 0.9 mm, the wall must lag the gas, so a big pulse first drives the "
+              "pressure towards the supply and it then relaxes for about a second. The inverse controller lands "
+              "where the oracle does (its ratio to the oracle is the figure above), and its steady state matches "
+              "the paper's; hysteresis, which closes at the first crossing and re-fires as the pressure relaxes "
+              "away, spends less time far above the target, so its RMSE is lower even though its steady state is "
+              "worse. The paper's plant evidently relaxed less. Small steps and the chirp, where the pulses are "
+              "short, show the paper's advantage.", ""]
+    if board:
+        lines += ["## The virtual board (calibrated over serial)", ""]
+        if "error" in board:
+            lines.append(f"Board session failed: {board['error']}")
+        else:
+            c, st = board["calibration"], board["step"]
+            h = c.get("holdout", {})
+            lines.append(f"A virtual 0.9 mm board on {board['port']} was flashed, calibrated over serial with "
+                         f"{c['experiments']} experiments ({c['rig_time_s']:.0f} s of rig time; held-out median "
+                         f"{h.get('median_kpa', float('nan')):.2f} kPa, p95 {h.get('p95_kpa', float('nan')):.2f} kPa), "
+                         f"given the table, and stepped to {st['target_kpa']:.0f} kPa: it settled at "
+                         f"{fmt(st['final_kpa'])} kPa with {st['pulses']} pulse(s). Wall time {board['wall_s']:.0f} s.")
+        lines.append("")
+    (RESULTS / "TABLE.md").write_text("\n".join(lines) + "\n")
+    return lines
+
+
+def plot_responses(runs):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for s in SIGNALS:
+        ctrls = [c for c in CONTROLLERS if (ORIFICES[0], s, c) in runs]
+        fig, axes = plt.subplots(len(ctrls), len(ORIFICES), figsize=(15, 2.3 * len(ctrls)), sharex=True, squeeze=False)
+        for j, d in enumerate(ORIFICES):
+            for i, c in enumerate(ctrls):
+                ax = axes[i][j]
+                run = runs[(d, s, c)]
+                ax.plot(run["t"], run["ref"], "k--", lw=0.8)
+                ax.plot(run["t"], run["p"], lw=1.0)
+                ax.set_title(f"{c}, {d} mm", fontsize=9)
+                ax.grid(alpha=0.3)
+                if j == 0:
+                    ax.set_ylabel("kPa")
+        for ax in axes[-1]:
+            ax.set_xlabel("time (s)")
+        fig.suptitle(f"{s}: reference (dashed) and pressure")
+        fig.tight_layout()
+        path = RESULTS / f"{s}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
 
 
 def main():
-    RESULTS.mkdir(exist_ok=True)
-    rows = []
     t0 = time.monotonic()
-    orifices = available_orifices()
-    for i, d in enumerate(orifices, 1):
-        print(f"[{i}/{len(orifices)}] characterising the {d} mm rig ...", flush=True)
-        rep = ch.report(Plant(float(d)))
-        ch.plot_report(rep, RESULTS / f"plant-{d}.png", f"paper-{d} mm")
-        infl, defl = rep["table_i_kpa"]["inflation"], rep["table_i_kpa"]["deflation"]
-        dz = rep["dead_zone_kpa"]
-        mid = min(v for p, v in zip(dz["pressures_kpa"], dz["inflation"]) if 15 <= p <= 45)
-        pi, pd = PAPER_TABLE_I.get(d, (float("nan"),) * 2)
-        rows.append(f"| {d} mm | {infl:.2f} ({pi}) | {defl:.2f} ({pd}) | {rep['rise_10_90_s']:.3f} | "
-                    f"{rep['min_pulse_from_0_kpa']:.2f} | {mid:.2f} | {rep['relaxation_kpa']['inflation']:.2f} / "
-                    f"{rep['relaxation_kpa']['deflation']:.2f} |")
-    table = "\n".join([
-        "| orifice | Table I inflation, kPa (paper) | deflation (paper) | 10-90 % rise, s (paper 0.19 at 0.9) "
-        "| 20 ms from 0 kPa, kPa (paper 1.60 at 0.35) | smallest 20 ms inflation in 15-45 kPa | "
-        "relaxation after 50 ms, infl / defl, kPa |",
-        "|---|---|---|---|---|---|---|",
-        *rows,
-    ])
-    (RESULTS / "PLANT.md").write_text(
-        "# The simulated rig against the paper\n\nMade by `make demo` (`python -m sim.demo`).\n\n"
-        + table + "\n\nDead-zone plots: `results/plant-*.png`.\n")
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "cache").mkdir(exist_ok=True)
+    board = {}
+    thread = threading.Thread(target=board_session, args=(board,), daemon=True)
+    thread.start()
+    say("[1/4] virtual board: flashing and calibrating over serial (in the background) ...")
+    say("[2/4] calibrating the three orifices in-process (fast plan; cached in results/cache) ...")
+    with ProcessPoolExecutor(2) as pool:
+        for d, blob in pool.map(_calibrate, ORIFICES):
+            (RESULTS / "cache" / f"lut-{d:g}.bin").write_bytes(blob)
+            say(f"      {d} mm: table ready ({len(blob)} bytes)")
+        jobs = [(d, s, c) for d in ORIFICES for s in SIGNALS for c in CONTROLLERS
+                if not (c == "oracle" and s == "dynamic")]
+        say(f"[3/4] running {len(jobs)} closed loops ...")
+        results, runs = {}, {}
+        for k, (job, res, run) in enumerate(pool.map(_run, jobs), 1):
+            results[job], runs[job] = res, run
+            say(f"      [{k:2d}/{len(jobs)}] {job[0]} mm {job[1]:10s} {job[2]:10s} RMSE {res['rmse_kpa']:6.2f} kPa, "
+                f"{res['switches']} switches")
+    from host.plots import plot_lut
+
+    for d in ORIFICES:
+        plot_lut(Lut((RESULTS / "cache" / f"lut-{d:g}.bin").read_bytes()), RESULTS / f"lut-{d:g}.png",
+                 f"paper-{d} mm (fast plan)")
+    plot_responses(runs)
+    say("[4/4] waiting for the board session ...")
+    thread.join()
+    lines = write_table(results, board)
     print()
-    print(table)
-    print(f"\nwrote results/PLANT.md and results/plant-*.png in {time.monotonic() - t0:.1f} s")
-    return 0
+    print("\n".join(lines))
+    say(f"\nwrote results/TABLE.md, results/{{large-step,small-step,dynamic}}.png and results/lut-*.png "
+        f"in {time.monotonic() - t0:.0f} s")
+    return 0 if "error" not in board else 1
 
 
 if __name__ == "__main__":

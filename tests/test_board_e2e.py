@@ -93,3 +93,24 @@ def test_flash_without_a_board():
     r = run(["make", "-s", "flash", "PORT=/dev/no-such-tty", "LUT="], timeout=60)
     assert r.returncode != 0
     assert "no board at /dev/no-such-tty" in r.stderr
+
+
+def test_monitor_records_telemetry(flashed, tmp_path):
+    board, _ = flashed
+    r = run([sys.executable, "tools/monitor.py", "--port", board.port, "--seconds", "2", "--csv", str(tmp_path / "t.csv"),
+             "--plot", str(tmp_path / "t.png")], timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = (tmp_path / "t.csv").read_text().splitlines()
+    assert lines[0].startswith("t_ms,p0,r0,v0") and len(lines) > 80
+    assert (tmp_path / "t.png").stat().st_size > 5000
+
+
+def test_lutview(flashed):
+    _, d = flashed
+    r = run([sys.executable, "tools/lutview.py", str(d / "lut.bin"), "--plot", str(d / "lut.png")])
+    assert r.returncode == 0 and "inflation: pressure 0..55 kPa" in r.stdout
+    assert (d / "lut.png").stat().st_size > 10000
+    bad = d / "bad.bin"
+    bad.write_bytes((d / "lut.bin").read_bytes()[:100])
+    r = run([sys.executable, "tools/lutview.py", str(bad)])
+    assert r.returncode == 2 and "truncated" in r.stderr

@@ -5,6 +5,7 @@ a baseline measured in the same run where the brief asks for a ratio.
 """
 
 import argparse
+import json
 import os
 import platform
 import shutil
@@ -117,9 +118,78 @@ def core_section():
     return lines
 
 
+def closed_loop_section():
+    from sim.evaluate import calibrated_lut, evaluate
+
+    calibrated_lut(0.9, None, None)
+    lines = ["## Closed loop (sim.evaluate), 0.9 mm, 1 ms plant tick", "",
+             "| controller | signal | simulated s per wall s | goal |", "|---|---|---|---|"]
+    for c in ("hysteresis", "inverse", "pid-pwm"):
+        times = []
+        for _ in range(3):
+            t = time.perf_counter()
+            evaluate(c, "dynamic", 0.9)
+            times.append(time.perf_counter() - t)
+        lines.append(f"| {c} | dynamic (100 s) | {100.0 / statistics.median(times):.0f}x | "
+                     f"{'>= 50x' if c == 'inverse' else ''} |")
+        print(lines[-1], flush=True)
+    return lines + [""]
+
+
+def _calibrate_json(args):
+    out = subprocess.run([sys.executable, "host/calibrate.py", "--sim", "--quiet", "--json", *args], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout
+    return json.loads(out)
+
+
+def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
+    """Fast against paper plan: rig time and held-out accuracy (same seed, same held-out pulses)."""
+    import tempfile
+    from concurrent.futures import ThreadPoolExecutor
+
+    tmp = Path(tempfile.mkdtemp(prefix="pneu-bench-"))
+    jobs = [(d, plan) for d in orifices for plan in ("fast", "paper")]
+    with ThreadPoolExecutor(2) as pool:
+        res = dict(zip(jobs, pool.map(lambda j: _calibrate_json(
+            ["--orifice", str(j[0]), "--plan", j[1], "--holdout", str(holdout), "--seed", "7",
+             "--out", str(tmp / f"{j[1]}-{j[0]}.bin")]), jobs)))
+    lines = ["## Calibration plans (host/calibrate.py --sim), rig time and held-out accuracy", "",
+             f"Held-out: {holdout} random pulses (seed 7), |settled dP - the table's prediction|. Command: "
+             "`python host/calibrate.py --sim --orifice D --plan fast|paper --holdout 200 --seed 7 --json`.", "",
+             "| orifice | plan | experiments | rig time | rig time ratio paper/fast | held-out median | held-out p95 |",
+             "|---|---|---|---|---|---|---|"]
+    for d in orifices:
+        f, p = res[(d, "fast")], res[(d, "paper")]
+        for name, r in (("fast", f), ("paper", p)):
+            ratio = f"{p['rig_time_s'] / f['rig_time_s']:.1f}x" if name == "fast" else ""
+            lines.append(f"| {d} mm | {name} | {r['experiments']} | {r['rig_time_s'] / 60:.1f} min | {ratio} | "
+                         f"{r['holdout']['median_kpa']:.3f} kPa | {r['holdout']['p95_kpa']:.3f} kPa |")
+        print("\n".join(lines[-2:]), flush=True)
+    return lines + ["", "Goals at 0.9 mm: median <= 0.3 kPa, p95 <= 1 kPa; fast uses >= 10x less rig time.", ""]
+
+
+def firmware_section():
+    exe = Path(sys.executable).parent / "micropython"
+    if not exe.exists():
+        return ["## Firmware", "", "(no MicroPython unix port on this platform)", ""]
+    out = subprocess.run([str(exe), "tools/bench_firmware.py"], cwd=ROOT, env=dict(os.environ, MICROPYPATH=f"{ROOT}:.frozen"),
+                         capture_output=True, text=True, check=True).stdout
+    v = dict(line.split(" ", 1) for line in out.splitlines())
+    return ["## Firmware on the MicroPython unix port (tools/bench_firmware.py)", "",
+            "`MICROPYPATH=.:.frozen micropython tools/bench_firmware.py`: the firmware on a fake machine "
+            "(4 channels on I2C sensors), a real clock on this shared host.", "",
+            "| figure | value |", "|---|---|",
+            f"| RAM after booting 4 channels with tables (gc.mem_alloc) | {int(v['ram_after_boot_bytes']) / 1024:.1f} KiB |",
+            f"| cost per loop tick, 4 channels | {v['tick_us_4ch']} us |",
+            f"| loop period at a 1 ms tick: median / p99 / max | {v['period_median_us']} / {v['period_p99_us']} / "
+            f"{v['period_max_us']} us |",
+            f"| pulse timing error (actual - requested) for 20, 37, 100, 250 ms | {v['pulse_error_us']} us |", ""]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="BENCHMARKS.md")
+    ap.add_argument("--quick", action="store_true", help="skip the calibration-plan comparison (minutes)")
     args = ap.parse_args()
     lines = [
         "# Benchmarks",
@@ -140,6 +210,11 @@ def main():
     lines.append("")
     lines += core_section()
     print("\n".join(lines[-12:]), flush=True)
+    lines += closed_loop_section()
+    lines += firmware_section()
+    print("\n".join(lines[-8:]), flush=True)
+    if not args.quick:
+        lines += plans_section()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 

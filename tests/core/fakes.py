@@ -64,12 +64,23 @@ def make_machine(world):
         def read_u16(self):
             return world.counts()
 
+    class I2C:
+        # Every address answers with the tank's pressure as an SSC I2C reading.
+        def __init__(self, bus, sda=None, scl=None, freq=400000):
+            self.bus = bus
+
+        def readfrom_into(self, address, buf):
+            c = 1638 + (world.p * 1267) // 10000  # 13107 counts per 103421 Pa, kept a small int
+            buf[0] = (c >> 8) & 0x3F
+            buf[1] = c & 0xFF
+
     class Machine:
         pass
 
     m = Machine()
     m.Pin = Pin
     m.ADC = ADC
+    m.I2C = I2C
     return m
 
 

@@ -2,6 +2,7 @@
 
 from binascii import crc32, hexlify
 
+from shared.lut import Lut
 from shared.protocol import parse_reply
 from tests.core.fakes import CONFIG, ask, boot, run_ms
 from tests.core.fixtures import Lcg, locked, synthetic_blob
@@ -166,3 +167,66 @@ def test_channel_tick_allocates_nothing():
 
     ticks()
     assert locked(ticks) >= 0
+
+
+def test_analog_reference_source():
+    cfg = CONFIG.replace('"reference": {"source": "serial", "initial_kpa": 0}',
+                         '"reference": {"source": "analog", "adc": 1, "max_kpa": 60}')
+    board, world, serial = boot(cfg, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 off")
+    run_ms(board, world, 2)
+    # The fake ADC reports the tank's counts on every input; the reference follows that input.
+    ch = board.channels[0]
+    assert ch.ref_source == "analog" and ch.ref_pa == (world.counts() * ((60000 << 12) // 65535)) >> 12
+    ok, code, _ = reply(ask(board, world, serial, "SET 0 1000"))
+    assert not ok and code == "BADARG"
+
+
+def test_sequence_reference_source():
+    from tests.core.fakes import write_file
+
+    cfg = CONFIG.replace('"reference": {"source": "serial", "initial_kpa": 0}',
+                         '"reference": {"source": "sequence", "file": "grip.seq", "loop": true}')
+    board, world, serial = boot(None, synthetic_blob())
+    write_file(board.store, "config.json", cfg)
+    write_file(board.store, "grip.seq", "# grasp cycle\n0 0\n100 25000\n300 5000\n400 0\n")
+    from firmware.app import Board
+    from tests.core.fakes import FakeClock, make_machine
+
+    board = Board(make_machine(world), board.store, FakeClock(world), serial)
+    seen = []
+    for _ in range(900):
+        board.step(world.t)
+        world.advance_ms()
+        seen.append(board.channels[0].ref_pa)
+    assert seen[50] == 0 and seen[150] == 25000 and seen[350] == 5000 and seen[450] == 0 and seen[550] == 25000
+
+
+def test_buttons_reference_source():
+    cfg = CONFIG.replace('"reference": {"source": "serial", "initial_kpa": 0}',
+                         '"reference": {"source": "buttons", "grip_pin": 20, "release_pin": 21, '
+                         '"grip_kpa": 40, "release_kpa": 2}')
+    board, world, serial = boot(cfg, synthetic_blob())
+    run_ms(board, world, 2)
+    assert board.channels[0].ref_pa == 2000
+    world.pins[20] = 0  # grip pressed (to ground)
+    run_ms(board, world, 2)
+    world.pins[20] = 1
+    run_ms(board, world, 2)
+    assert board.channels[0].ref_pa == 40000
+    world.pins[21] = 0
+    run_ms(board, world, 2)
+    assert board.channels[0].ref_pa == 2000
+
+
+def test_store_survives_a_write_cut_at_every_offset():
+    from firmware.store import Store
+    from tests.core.fakes import scratch_store, write_file
+
+    store = scratch_store()
+    old, new = synthetic_blob(settle_ms=100), synthetic_blob(settle_ms=200)
+    for cut in range(0, len(new), 97):
+        write_file(store, "lut0.bin", old)
+        write_file(store, "lut0.bin.new", new[:cut])  # the power went during the write
+        data, lut, why = Store(store.root).load("lut0.bin", Lut)
+        assert data == old and why is None

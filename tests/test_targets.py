@@ -23,17 +23,10 @@ def core_case_count():
     return n
 
 
-@needs_micropython
-def test_core_on_unix_port():
-    r = run_micropython(RUNNER)
-    passed, failed = summary(r.stdout)
-    assert failed == 0 and r.returncode == 0, r.stdout[-3000:] + r.stderr
-    assert passed == core_case_count()
-
-
-@needs_wasm
-def test_core_on_wasm_port_32bit():
-    r = run_wasm(RUNNER)
+@pytest.mark.parametrize("runner", [pytest.param(run_micropython, id="unix-port", marks=needs_micropython),
+                                    pytest.param(run_wasm, id="wasm-port-32bit", marks=needs_wasm)])
+def test_core_cases_on_micropython(runner):
+    r = runner(RUNNER)
     passed, failed = summary(r.stdout)
     assert failed == 0 and r.returncode == 0, r.stdout[-3000:] + r.stderr
     assert passed == core_case_count()

@@ -12,27 +12,18 @@
 # | pump MOSFET gate                | 23          | optional                                     |
 # | grip / release buttons          | 4 / 5       | to GND, internal pull-ups                    |
 
+from firmware.boards.common import make
+
 NAME = "esp32"
 PINS = tuple(p for p in range(40) if p not in (6, 7, 8, 9, 10, 11, 20, 24, 28, 29, 30, 31))
 ADC_PINS = {0: 36, 3: 39, 4: 32, 5: 33, 6: 34, 7: 35}
 I2C_BUSES = {0: (21, 22), 1: (13, 15)}
 
-
-def pin_out(machine, n):
-    return machine.Pin(n, machine.Pin.OUT, value=0)
-
-
-def pin_in(machine, n):
-    return machine.Pin(n, machine.Pin.IN, machine.Pin.PULL_UP)
+pin_out, pin_in, _adc, i2c = make(ADC_PINS, I2C_BUSES)
 
 
 def adc(machine, k):
-    a = machine.ADC(machine.Pin(ADC_PINS[k]))
+    a = _adc(machine, k)
     if hasattr(a, "atten"):
         a.atten(machine.ADC.ATTN_11DB)  # full 0..3.3 V range
     return a
-
-
-def i2c(machine, bus):
-    sda, scl = I2C_BUSES[bus]
-    return machine.I2C(bus, sda=machine.Pin(sda), scl=machine.Pin(scl), freq=400000)

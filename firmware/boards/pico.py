@@ -16,24 +16,11 @@
 # The RP2040 has 3 ADC inputs; for 4 channels use I2C sensors (SSC/HSC I2C, 0x28 on each bus or
 # an I2C multiplexer).
 
+from firmware.boards.common import make
+
 NAME = "pico"
 PINS = tuple(range(29))
 ADC_PINS = {0: 26, 1: 27, 2: 28}
 I2C_BUSES = {0: (4, 5), 1: (14, 15)}
 
-
-def pin_out(machine, n):
-    return machine.Pin(n, machine.Pin.OUT, value=0)
-
-
-def pin_in(machine, n):
-    return machine.Pin(n, machine.Pin.IN, machine.Pin.PULL_UP)
-
-
-def adc(machine, k):
-    return machine.ADC(machine.Pin(ADC_PINS[k]))
-
-
-def i2c(machine, bus):
-    sda, scl = I2C_BUSES[bus]
-    return machine.I2C(bus, sda=machine.Pin(sda), scl=machine.Pin(scl), freq=400000)
+pin_out, pin_in, adc, i2c = make(ADC_PINS, I2C_BUSES)

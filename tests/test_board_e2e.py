@@ -32,6 +32,8 @@ def test_flash_installed_the_firmware(flashed):
     r = run(["timeout", "30", MPREMOTE, "connect", board.port, "exec", "import sys; print(sys.implementation.name)"],
             timeout=40)
     assert r.returncode == 0 and "micropython" in r.stdout
+    r = run(["timeout", "30", MPREMOTE, "connect", board.port, "soft-reset", "fs", "ls"], timeout=40)
+    assert r.returncode == 0 and "main.py" in r.stdout, r.stdout + r.stderr
     r = run(["timeout", "30", MPREMOTE, "connect", board.port, "reset"], timeout=40)
     link = Link(board.port, timeout_s=10)
     assert link.hello["board"] == "pico" and link.hello["proto"] == "1"

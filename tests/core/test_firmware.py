@@ -230,3 +230,35 @@ def test_store_survives_a_write_cut_at_every_offset():
         write_file(store, "lut0.bin.new", new[:cut])  # the power went during the write
         data, lut, why = Store(store.root).load("lut0.bin", Lut)
         assert data == old and why is None
+
+
+def test_timer_guard_closes_a_valve_when_the_loop_stalls():
+    from firmware.app import Board
+    from tests.core.fakes import FakeClock, FakeSerial, World, make_machine, scratch_store, write_file
+
+    world = World()
+    m = make_machine(world)
+    timers = []
+
+    class Timer:
+        PERIODIC = 1
+
+        def __init__(self, ident):
+            pass
+
+        def init(self, period=0, mode=1, callback=None):
+            timers.append(callback)
+
+    m.Timer = Timer
+    store = scratch_store()
+    write_file(store, "config.json", CONFIG)
+    write_file(store, "lut0.bin", synthetic_blob())
+    serial = FakeSerial()
+    board = Board(m, store, FakeClock(world), serial)
+    assert len(timers) == 1
+    serial.send("PULSE 0 charge 2000000\n")
+    run_ms(board, world, 5)
+    assert world.pins[2] == 1
+    world.t += 3000000 + 50000  # the loop stalls past max_on (3 s) without ticking
+    timers[0](None)
+    assert world.pins[2] == 0 and world.pins[3] == 0

@@ -1,0 +1,41 @@
+"""Reliability at scale: 100 000 malformed lines to the firmware under real MicroPython, and
+garbage over the virtual board's pty."""
+
+import random
+import time
+
+from host.link import Link
+from tests.targets import ROOT, needs_micropython, run_micropython
+from tests.vboard import VBoard
+
+
+@needs_micropython
+def test_100k_malformed_lines_on_the_unix_port():
+    r = run_micropython(ROOT / "tests/fuzz_firmware.py", 100000, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert "lines 100000 not_err 0 valve_openings 0 hello ok" in r.stdout, r.stdout
+
+
+@needs_micropython
+def test_binary_garbage_over_the_pty():
+    import serial
+
+    rng = random.Random(3)
+    with VBoard("--orifice", "0.6") as board:
+        link = Link(board.port, timeout_s=10)
+        link.request("CTRL 0 off")
+        before = link.request("READ 0")
+        s = link.ser
+        for _ in range(300):
+            junk = bytes(b for b in rng.randbytes(rng.randint(1, 60)) if b not in (3, 10)) + b"\n"
+            s.write(junk)
+            deadline = time.monotonic() + 5
+            line = b""
+            while not line.endswith(b"\n") and time.monotonic() < deadline:
+                line += s.read(1)
+            assert line.startswith(b"ERR "), (junk, line)
+        after = link.request("READ 0")
+        assert before["valves"] == after["valves"] == "0"
+        assert link.request("HELLO")["proto"] == "1"
+        link.close()
+    assert serial  # pyserial drove the pty

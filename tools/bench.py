@@ -165,7 +165,10 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
             lines.append(f"| {d} mm | {name} | {r['experiments']} | {r['rig_time_s'] / 60:.1f} min | {ratio} | "
                          f"{r['holdout']['median_kpa']:.3f} kPa | {r['holdout']['p95_kpa']:.3f} kPa |")
         print("\n".join(lines[-2:]), flush=True)
-    return lines + ["", "Goals at 0.9 mm: median <= 0.3 kPa, p95 <= 1 kPa; fast uses >= 10x less rig time.", ""]
+    return lines + ["", "Goals at 0.9 mm: median <= 0.3 kPa, p95 <= 1 kPa; fast uses >= 10x less rig time. The held-out "
+                    "pulses span each table's own on-time range, and the fast plan's reaches further (its ladder "
+                    "extends past the paper's valve maximum while longer pulses still change the settled pressure), "
+                    "so its held-out set includes long pulses that the paper plan never calibrates.", ""]
 
 
 def firmware_section():

@@ -6,7 +6,7 @@
 import sys
 
 from firmware import config as C
-from firmware.channel import F_LEAK, F_OVER, Channel
+from firmware.channel import F_LEAK, F_OVER, F_STUCK, Channel
 from firmware.hal import AnalogReference, AnalogSSC, Buttons, I2cSSC, SerialReference, Valve
 from firmware.sequence import Sequence
 from firmware.server import Server
@@ -175,7 +175,7 @@ class Board:
         for ch in self.channels:
             ch.tick(now_us, ch.reference.read(now_us))
             faults |= ch.faults
-        if self.pump is not None and faults & (F_LEAK | F_OVER):
+        if self.pump is not None and faults & (F_LEAK | F_OVER | F_STUCK):
             self.pump.set(0)
         self.server.poll(now_us)
         while self.serial.any():

@@ -2,8 +2,9 @@
 #   mode CONTROL     the controller tracks the reference
 #   mode PULSE       one raw timed pulse (PULSE command)
 #   mode EXPERIMENT  the calibration experiment (EXP command)
-# Faults latch until cleared.  Over pressure vents until below the limit, then closes; every
-# other fault closes both valves.  tick() allocates nothing.
+# Faults latch until cleared.  Over pressure vents until below the limit, then closes; a stuck
+# reading or a leak-in vents (a charge valve stuck open cannot be closed off); a sensor fault
+# closes both valves (its reading cannot be trusted).  tick() allocates nothing.
 
 from shared.compat import const, ticks_add, ticks_diff
 from shared.controllers import make
@@ -154,17 +155,18 @@ class Channel:
         self.p_pa = p
         self.ref_pa = ref_pa
         self._watch(now_us, p)
-        if p > self.cfg["max_pa"] and not self.faults & (F_SENSOR | F_STUCK):
+        if p > self.cfg["max_pa"] and not self.faults & F_SENSOR:
             self.faults |= F_OVER
-            self.timer.abort()
-            self.experiment.abort()
-            self._drive(DISCHARGE)
-            return self.out
         if self.faults & (F_OVER | F_SENSOR | F_STUCK | F_LEAK):
             self.timer.abort()
             self.experiment.abort()
-            # A leak-in (a charge valve stuck open, say) is vented: it cannot be closed off.
-            self._drive(DISCHARGE if self.faults & F_LEAK else CLOSED)
+            if self.faults & F_SENSOR:
+                bits = CLOSED  # the reading cannot be trusted: hold what is there
+            elif self.faults & (F_STUCK | F_LEAK):
+                bits = DISCHARGE  # a valve stuck open or a leak-in cannot be closed off: vent
+            else:
+                bits = DISCHARGE if p > self.cfg["max_pa"] else CLOSED  # over pressure: vent to the limit
+            self._drive(bits)
             return self.out
         if self.mode == PULSE:
             bits = self.timer.update(now_us)

@@ -221,5 +221,6 @@ class Server:
             self.next_stream = ticks_add(now_us, self.stream_us)
             parts = ["t_ms=%d" % (now_us // 1000)]
             for c in self.channels:
-                parts.append("p%d=%d r%d=%d v%d=%d" % (c.index, c.p_pa, c.index, c.ref_pa, c.index, c.out))
+                parts.append("p%d=%d r%d=%d v%d=%d f%d=%d" % (c.index, c.p_pa, c.index, c.ref_pa, c.index, c.out,
+                                                              c.index, c.faults))
             self.write(P.TELEMETRY + " ".join(parts))

@@ -126,7 +126,15 @@ def flash(port, board="pico", luts=(), config=None, log=print):
     finally:
         os.chdir(cwd)
     mpremote(port, "reset", check=False)
-    log(f"flashed {port}; the board has been reset")
+    from host.link import Link, LinkError
+
+    try:
+        link = Link(port, timeout_s=10)
+        log(f"flashed {port}; after the reset it answers: firmware {link.hello.get('fw')}, "
+            f"board {link.hello.get('board')}, {link.hello.get('channels')} channel(s)")
+        link.close()
+    except LinkError as e:
+        log(f"flashed {port}, but after the reset: {e}")
 
 
 def main(argv=None):

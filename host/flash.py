@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 BUILD = ROOT / "build" / "board"
 BOARD_PACKAGES = ("shared", "firmware")
 CONFIGS = {"pico": ROOT / "firmware/config.json", "esp32": ROOT / "firmware/config-esp32.json"}

@@ -39,3 +39,22 @@ def test_binary_garbage_over_the_pty():
         assert link.request("HELLO")["proto"] == "1"
         link.close()
     assert serial  # pyserial drove the pty
+
+
+def test_power_loss_at_every_byte_offset(tmp_path):
+    """The write of a new table cut at every byte offset: the old one or the new one loads."""
+    from firmware.store import Store
+    from shared.lut import Lut
+    from tests.core.fixtures import synthetic_blob
+
+    old, new = synthetic_blob(settle_ms=100), synthetic_blob(settle_ms=200)
+    loaded = {"old": 0, "new": 0}
+    for cut in range(len(new) + 1):
+        d = tmp_path / str(cut)
+        d.mkdir()
+        (d / "lut0.bin").write_bytes(old)
+        (d / "lut0.bin.new").write_bytes(new[:cut])
+        data, _, why = Store(str(d)).load("lut0.bin", Lut)
+        assert why is None and data in (old, new)
+        loaded["new" if data == new else "old"] += 1
+    assert loaded == {"old": len(new), "new": 1}

@@ -6,7 +6,7 @@
 import sys
 
 from firmware import config as C
-from firmware.channel import F_LEAK, F_OVER, F_STUCK, Channel
+from firmware.channel import F_LEAK, F_OVER, F_STALL, F_STUCK, Channel
 from firmware.hal import AnalogReference, AnalogSSC, Buttons, I2cSSC, SerialReference, Valve
 from firmware.sequence import Sequence
 from firmware.server import Server
@@ -16,6 +16,7 @@ from shared.controllers import config as controller_config
 from shared.lut import Lut
 
 CONFIG = "config.json"
+STALL_US = 100000  # the loop must tick at least this often
 
 
 def boards():
@@ -83,6 +84,7 @@ class Board:
         self.pump = None
         self.supply = None
         self.wdt = None
+        self.last_step = self.clock.ticks_us()  # the timer guard watches it
         try:
             self._boot()
         except C.ConfigError as e:
@@ -159,9 +161,14 @@ class Board:
         return seq
 
     def _guard(self, timer):
+        # Runs from the hardware timer even when the loop does not: a loop that has not ticked
+        # for STALL_US latches a stall (valves closed); no valve outlives its maximum on-time.
         now = self.clock.ticks_us()
+        stalled = ticks_diff(now, self.last_step) > STALL_US
         for ch in self.channels:
-            if ch.out and ticks_diff(now, ch.opened_at) > ch.cfg["max_on_us"] + 20000:
+            if stalled:
+                ch.faults |= F_STALL
+            if stalled or (ch.out and ticks_diff(now, ch.opened_at) > ch.cfg["max_on_us"] + 20000):
                 ch.charge.set(0)
                 ch.discharge.set(0)
 
@@ -171,6 +178,7 @@ class Board:
 
     def step(self, now_us):
         # One loop iteration: tick every channel, then serve the serial line.
+        self.last_step = now_us
         faults = 0
         for ch in self.channels:
             ch.tick(now_us, ch.reference.read(now_us))

@@ -22,7 +22,9 @@ F_SENSOR = const(2)  # sensor out of range, diagnostic status or bus error
 F_STUCK = const(4)  # the reading did not move while a valve was open
 F_NOLUT = const(8)  # the controller needs a table that is missing or invalid
 F_LEAK = const(16)  # the pressure rose with both valves closed (charge valve stuck open?)
-FAULT_NAMES = (("over", F_OVER), ("sensor", F_SENSOR), ("stuck", F_STUCK), ("nolut", F_NOLUT), ("leak", F_LEAK))
+F_STALL = const(32)  # the loop stopped ticking (the timer guard saw it)
+FAULT_NAMES = (("over", F_OVER), ("sensor", F_SENSOR), ("stuck", F_STUCK), ("nolut", F_NOLUT), ("leak", F_LEAK),
+               ("stall", F_STALL))
 
 _STUCK_US = const(300000)  # a working valve open this long must move the reading ...
 _STUCK_PA = const(150)  # ... by this much
@@ -157,11 +159,11 @@ class Channel:
         self._watch(now_us, p)
         if p > self.cfg["max_pa"] and not self.faults & F_SENSOR:
             self.faults |= F_OVER
-        if self.faults & (F_OVER | F_SENSOR | F_STUCK | F_LEAK):
+        if self.faults & (F_OVER | F_SENSOR | F_STUCK | F_LEAK | F_STALL):
             self.timer.abort()
             self.experiment.abort()
-            if self.faults & F_SENSOR:
-                bits = CLOSED  # the reading cannot be trusted: hold what is there
+            if self.faults & (F_SENSOR | F_STALL):
+                bits = CLOSED  # the reading, or the loop, cannot be trusted: hold what is there
             elif self.faults & (F_STUCK | F_LEAK):
                 bits = DISCHARGE  # a valve stuck open or a leak-in cannot be closed off: vent
             else:

@@ -41,7 +41,7 @@ SOFT_REBOOT = b"MPY: soft reboot\r\n"
 ADC_FULL_12 = 4095
 SSC_I2C_MIN, SSC_I2C_SPAN = 1638, 14745 - 1638
 REQ = struct.Struct("<qI")  # the FIFO records of sim/vboard/machine.py
-REP = struct.Struct("<11H")
+REP = struct.Struct("<11HI")
 NAK = 0xFFFF
 I2C_BASE = 0x28
 TRACE = bool(os.environ.get("PNEU_VBOARD_TRACE"))  # log everything the board prints to stderr
@@ -211,6 +211,7 @@ class VirtualBoard:
         w = self.wiring
         chans = w.channels[: len(self.plants)]
         f = self.fault
+        skip_us = 0
         for _ in range(steps):
             for k, (cp, dp, _) in enumerate(chans):
                 c, d = bool(pins >> cp & 1), bool(pins >> dp & 1)
@@ -225,6 +226,7 @@ class VirtualBoard:
             self.log(f"vboard: fault {f.kind} at {self.plant_t / 1e6:.3f} s")
             if f.kind == "loop-stall":
                 self._coast(STALL_US, pins, chans)
+                skip_us = STALL_US
             elif f.kind == "power-loss":
                 self.reset_reason = "power loss"
                 self._coast(POWER_OFF_US, 0, chans)
@@ -244,7 +246,7 @@ class VirtualBoard:
             sup = getattr(self.plants[0], "sensed_supply_kpa", None)
             if sup is not None:
                 words[w.supply["adc"]] = adc_u16(sup, w.supply.get("range_kpa", 103.421))
-        return REP.pack(*words)
+        return REP.pack(*words, skip_us)
 
     def _coast(self, us, pins, chans):
         """The plant goes on for `us` with the pins held (a stalled loop, or no power)."""

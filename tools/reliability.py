@@ -101,6 +101,14 @@ def main(argv=None):
         lines.append(f"| {r['fault']} | {KINDS[r['fault']]} | {det} | {r.get('valves_after', '-')} | "
                      f"{r.get('reported', r.get('error', '-'))} | {'yes' if r.get('latched') else 'no'} | "
                      f"{'-' if r.get('peak_kpa') is None else '%.1f kPa' % r['peak_kpa']} |")
+    lines += ["", "Reading the table: sensor faults are caught within a tick (goal <= 20 ms) and close the valves; "
+              "a charge valve stuck open is caught as a reading that venting cannot move, and vented, so the "
+              "pressure stays under the limit. A stall is flagged by the 10 ms timer guard; on the virtual board "
+              "the guard only runs when the loop resumes, so its figure is the stall's length (on a board the "
+              "hardware timer fires during it, after 100 ms). Not detected yet: a frozen reading while no valve "
+              "works (nothing to compare against), a slow leak to atmosphere and a lost supply (the controller "
+              "just pulses again), and a power loss (the board reboots with its valves closed; there is nothing "
+              "to latch). A noisy sensor is flagged, but as a leak.", ""]
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 

@@ -6,7 +6,8 @@
 # Wire protocol (fixed-size little-endian records, one each way per clock advance):
 #   shim -> plant  <q t_us> <I pin bits>            t_us = -1: reset (then the pin bits are 0)
 #   plant -> shim  <H adc0> <H adc1> <H adc2> <H i2c word for address 0x28 + k, k = 0..7>
-#                  (an I2C word of 0xFFFF: the device does not acknowledge)
+#                  (an I2C word of 0xFFFF: the device does not acknowledge) <I skip_us>: time the
+#                  firmware lost (an injected stall), added to the clock
 
 import os
 import struct
@@ -14,8 +15,8 @@ import sys
 
 _DIR = os.getenv("PNEU_VBOARD_DIR")
 _REQ = "<qI"
-_REP = "<11H"
-_REP_SIZE = 22
+_REP = "<11HI"
+_REP_SIZE = 26
 _I2C_BASE = 0x28
 
 _state = {"t": 0, "pins": 0, "adc": [0, 0, 0], "i2c": [0xFFFF] * 8, "timers": [], "wdt": None, "out": None,
@@ -39,6 +40,7 @@ def _advance(t_us):
     _state["adc"][0], _state["adc"][1], _state["adc"][2] = words[0], words[1], words[2]
     for k in range(8):
         _state["i2c"][k] = words[3 + k]
+    t_us += words[11]
     _state["t"] = t_us
     for tm in _state["timers"]:
         if tm.period_us and t_us - tm.last >= tm.period_us:

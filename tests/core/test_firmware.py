@@ -262,3 +262,4 @@ def test_timer_guard_closes_a_valve_when_the_loop_stalls():
     world.t += 3000000 + 50000  # the loop stalls past max_on (3 s) without ticking
     timers[0](None)
     assert world.pins[2] == 0 and world.pins[3] == 0
+    assert "stall" in board.channels[0].fault_text()

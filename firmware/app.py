@@ -68,11 +68,6 @@ class Stdio:
             sys.stdout.flush()
 
 
-class NullPin:
-    def value(self, v=None):
-        return 0
-
-
 class Board:
     def __init__(self, machine, store=None, clock=None, serial=None):
         self.machine = machine

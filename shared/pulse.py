@@ -54,10 +54,3 @@ class PulseTimer:
         if self.state == SETTLE and ticks_diff(now_us, self.deadline) >= 0:
             self.state = IDLE
         return self.valve
-
-    def remaining_us(self, now_us):
-        # Time to the next transition (0 when idle): lets a board sleep exactly that long.
-        if self.state == IDLE:
-            return 0
-        r = ticks_diff(self.deadline, now_us)
-        return r if r > 0 else 0

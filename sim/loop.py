@@ -34,16 +34,6 @@ class Trace:
         self.f.close()
 
 
-def read_trace(path):
-    """(header, rows) of a trace file; rows are (now_us, p_pa, ref_pa, out) tuples."""
-    with open(path) as f:
-        header = json.loads(f.readline())
-        if header.get("format") != TRACE_FORMAT:
-            raise ValueError(f"{path}: not a {TRACE_FORMAT} trace")
-        rows = [tuple(int(x) for x in line.split()) for line in f if line.strip()]
-    return header, rows
-
-
 def run(plant, controller, reference, duration_s, p0_kpa, dt_s=1e-3, trace=None):
     """Run the loop; ``reference(t_s) -> kPa``.  Returns per-tick lists (t, ref, p, sensed, valves).
 

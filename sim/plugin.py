@@ -82,11 +82,6 @@ def make_plant(orifice_mm=None, plant_spec=None, plant_args=None):
         raise PlantSpecError(str(e)) from None
 
 
-def plant_id(args):
-    """A short name for the plant the options describe (for file names and metadata)."""
-    return args.plant.rpartition(":")[2] if args.plant else f"paper-{args.orifice}"
-
-
 def add_plant_options(parser, default_orifice=0.9):
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--orifice", type=float, default=default_orifice,

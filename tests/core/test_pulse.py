@@ -51,10 +51,8 @@ def test_settle_then_idle():
     timer.start(0, CHARGE, 5000, 10000)
     assert timer.update(4999) == CHARGE and timer.state == PULSE
     assert timer.update(5000) == 0 and timer.state == SETTLE
-    assert timer.remaining_us(6000) == 9000
     assert timer.update(14999) == 0 and timer.state == SETTLE
     assert timer.update(15000) == 0 and timer.state == IDLE
-    assert timer.remaining_us(15000) == 0
 
 
 def test_abort_closes_at_once():

@@ -62,7 +62,7 @@ class FastPlan:
     name = "fast"
 
     def __init__(self, t_max_us, t_min_us=T_MIN_US, rungs=7, max_rungs=14, gap_pa=2500, top_pa=60000,
-                 budget=500, cap_us=CAP_US):
+                 budget=460, cap_us=CAP_US):
         ratio = (t_max_us / t_min_us) ** (1.0 / (rungs - 1))
         self.base = [int(round(t_min_us * ratio**k)) for k in range(rungs)]
         self.max_rungs = max_rungs
@@ -76,27 +76,24 @@ class FastPlan:
     def _ladder(self, samples, valve):
         """On-times for a valve: the geometric base, plus midpoints where dP jumps most.
 
-        The jump between neighbouring rungs is judged at a mid-range pressure and at the edge
-        the longest pulses start from, from the samples of exactly those on-times started
-        nearest there."""
+        The jump between neighbouring rungs is judged at one mid-range pressure, from the
+        samples of exactly those on-times started nearest it."""
         ladder = list(self.base)
         own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
         # Beyond the nominal valve maximum while the longest rung still keeps growing: the
         # table must reach across the whole range from the bottom (charge) or top (discharge).
         edge = RANGE_PA[0] if valve == CHARGE else RANGE_PA[1]
-        while ladder[-1] * 3 // 2 <= self.cap_us:
+        while ladder[-1] * 2 <= self.cap_us:
             last, prev = _nearest_dp(own, ladder[-1], edge), _nearest_dp(own, ladder[-2], edge)
             if last is None or prev is None or abs(last) >= 0.9 * (RANGE_PA[1] - RANGE_PA[0]):
                 break
             if abs(last) - abs(prev) < self.gap_pa:
                 break
-            ladder.append(ladder[-1] * 3 // 2)
-        while len(ladder) < self.max_rungs + 6:
-            gaps = []
-            for at in (REFINE_AT_PA, edge):  # mid range, and the edge the longest pulses start from
-                dps = [_nearest_dp(own, t, at) for t in ladder]
-                gaps += [(abs(dps[i + 1] - dps[i]), i) for i in range(len(ladder) - 1)
-                         if dps[i] is not None and dps[i + 1] is not None]
+            ladder.append(ladder[-1] * 2)
+        while len(ladder) < self.max_rungs + 4:
+            dps = [_nearest_dp(own, t, REFINE_AT_PA) for t in ladder]
+            gaps = [(abs(dps[i + 1] - dps[i]), i) for i in range(len(ladder) - 1)
+                    if dps[i] is not None and dps[i + 1] is not None]
             if not gaps:
                 break
             gap, i = max(gaps)

@@ -76,8 +76,8 @@ class FastPlan:
     def _ladder(self, samples, valve):
         """On-times for a valve: the geometric base, plus midpoints where dP jumps most.
 
-        The jump between neighbouring rungs is judged at one mid-range pressure, from the
-        samples of exactly those on-times started nearest it."""
+        The jump between neighbouring rungs is judged from the samples of exactly those
+        on-times started nearest a mid-range pressure and nearest the range edge."""
         ladder = list(self.base)
         own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
         # Beyond the nominal valve maximum while the longest rung still keeps growing: the
@@ -91,9 +91,13 @@ class FastPlan:
                 break
             ladder.append(ladder[-1] * 2)
         while len(ladder) < self.max_rungs + 4:
-            dps = [_nearest_dp(own, t, REFINE_AT_PA) for t in ladder]
-            gaps = [(abs(dps[i + 1] - dps[i]), i) for i in range(len(ladder) - 1)
-                    if dps[i] is not None and dps[i + 1] is not None]
+            gaps = []
+            # Judged at a mid-range pressure, and at the edge the longest pulses start from (where
+            # only samples started close to it compare: the change there moves fast with pressure).
+            for at, within in ((REFINE_AT_PA, 10000), (edge, 3000)):
+                dps = [_nearest_dp(own, t, at, within) for t in ladder]
+                gaps += [(abs(dps[i + 1] - dps[i]), i) for i in range(len(ladder) - 1)
+                         if dps[i] is not None and dps[i + 1] is not None and ladder[i + 1] > 1.15 * ladder[i]]
             if not gaps:
                 break
             gap, i = max(gaps)

@@ -1,7 +1,7 @@
 # Firmware figures on whichever MicroPython runs this (the unix port here):
 #     MICROPYPATH=.:.frozen micropython tools/bench_firmware.py
 # RAM after booting 4 channels, cost per loop tick, loop-period jitter against the real clock,
-# and pulse-timing error (requested against actual on-time) at a 1 ms tick.
+# and pulse-timing error (requested against actual on-time, median of 5) at a 1 ms tick.
 
 import gc
 import time
@@ -73,26 +73,36 @@ def main():
     print("period_median_us %d" % periods[len(periods) // 2])
     print("period_p99_us %d" % periods[len(periods) * 99 // 100])
     print("period_max_us %d" % periods[-1])
-    # Pulse timing: a raw pulse timed by the channel at a 1 ms tick, measured on the pin.
+    # Pulse timing: a raw pulse timed by the channel at a 1 ms tick, measured on the pin; the
+    # median of 5 per on-time (this host is shared: one pulse can meet a stall).
     ch = board.channels[0]
     errors = []
     for on_us in (20000, 37000, 100000, 250000):
-        ch.set_controller("off")
-        start = time.ticks_us()
-        ch.start_pulse(start, 1, on_us)
-        opened = closed = None
-        t = start
-        while closed is None:
-            now = time.ticks_us()
-            ch.tick(now, 0)
-            if world.pins.get(2) and opened is None:
-                opened = now
-            if opened is not None and not world.pins.get(2):
-                closed = now
-            t = time.ticks_add(t, 1000)
-            board.clock.sleep_until(t)
-        errors.append(time.ticks_diff(closed, opened) - on_us)
+        errors.append(median_of(lambda: pulse_error(board, world, ch, on_us), 5))
     print("pulse_error_us " + ",".join(str(e) for e in errors))
 
+
+def median_of(fn, n):
+    xs = sorted(fn() for _ in range(n))
+    return xs[n // 2]
+
+
+def pulse_error(board, world, ch, on_us):
+    # One raw pulse at a 1 ms tick: actual open time on the pin minus the requested on-time.
+    ch.set_controller("off")
+    start = time.ticks_us()
+    ch.start_pulse(start, 1, on_us)
+    opened = closed = None
+    t = start
+    while closed is None:
+        now = time.ticks_us()
+        ch.tick(now, 0)
+        if world.pins.get(2) and opened is None:
+            opened = now
+        if opened is not None and not world.pins.get(2):
+            closed = now
+        t = time.ticks_add(t, 1000)
+        board.clock.sleep_until(t)
+    return time.ticks_diff(closed, opened) - on_us
 
 main()

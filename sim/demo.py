@@ -106,6 +106,13 @@ def board_session(out):
             out["calibration"] = json.loads(r.stdout)
             link = Link(board.port)
             link.request("STREAM 50")
+            link.request("SET 0 5000")  # from a known start: the sweep may have ended anywhere
+            t0_ms = None
+            while True:
+                f = link.telemetry(10)
+                if f is None or (t0_ms is not None and int(f["t_ms"]) - t0_ms > 8000):
+                    break
+                t0_ms = int(f["t_ms"]) if t0_ms is None else t0_ms
             link.request("SET 0 30000")
             rows = []
             while not rows or rows[-1][0] - rows[0][0] < 6000:
@@ -184,7 +191,7 @@ def write_table(results, board):
             lines.append(f"A virtual 0.9 mm board on {board['port']} was flashed, calibrated over serial with "
                          f"{c['experiments']} experiments ({c['rig_time_s']:.0f} s of rig time; held-out median "
                          f"{h.get('median_kpa', float('nan')):.2f} kPa, p95 {h.get('p95_kpa', float('nan')):.2f} kPa), "
-                         f"given the table, and stepped to {st['target_kpa']:.0f} kPa: it settled at "
+                         f"given the table, and stepped from 5 to {st['target_kpa']:.0f} kPa: it settled at "
                          f"{fmt(st['final_kpa'])} kPa with {st['pulses']} pulse(s). Wall time {board['wall_s']:.0f} s.")
         lines.append("")
     (RESULTS / "TABLE.md").write_text("\n".join(lines) + "\n")

@@ -51,6 +51,12 @@ def test_calibrate_install_and_step(flashed):
     st = link.request("STATUS")
     assert "ctrl:inverse" in st["ch0"] and "lut:ok" in st["ch0"]
     link.request("STREAM 50")
+    link.request("SET 0 5000")  # from a known start: the sweep may have ended anywhere
+    settle_rows = []
+    while not settle_rows or settle_rows[-1] - settle_rows[0] < 8000:
+        f = link.telemetry(10)
+        assert f is not None, "telemetry stopped"
+        settle_rows.append(int(f["t_ms"]))
     link.request("SET 0 30000")
     rows = []
     while not rows or rows[-1][0] - rows[0][0] < 8000:

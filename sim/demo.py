@@ -122,7 +122,8 @@ def board_session(out):
                 rows.append((int(f["t_ms"]), int(f["p0"]), int(f["v0"])))
             link.close()
             out["step"] = {"target_kpa": 30.0, "final_kpa": rows[-1][1] / 1000 if rows else None,
-                           "pulses": sum(1 for a, b in zip(rows, rows[1:]) if b[2] and not a[2])}
+                           "pulses": (bool(rows) and rows[0][2] != 0)
+                           + sum(1 for a, b in zip(rows, rows[1:]) if b[2] and not a[2])}
             out["port"] = board.port
     except Exception as e:  # the demo reports a failed board session and carries on
         out["error"] = str(e)

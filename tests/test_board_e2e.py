@@ -65,8 +65,8 @@ def test_calibrate_install_and_step(flashed):
         rows.append((int(f["t_ms"]), int(f["p0"]), int(f["v0"])))
     link.request("STREAM 0")
     link.close()
-    openings = sum(1 for a, b in zip(rows, rows[1:]) if b[2] and not a[2])
-    assert openings <= 2, openings
+    openings = (rows[0][2] != 0) + sum(1 for a, b in zip(rows, rows[1:]) if b[2] and not a[2])
+    assert 1 <= openings <= 2, openings
     assert abs(rows[-1][1] - 30000) <= 2000, rows[-1]
 
 

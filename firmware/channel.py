@@ -6,7 +6,7 @@
 # reading or a leak-in vents (a charge valve stuck open cannot be closed off); a sensor fault
 # closes both valves (its reading cannot be trusted).  tick() allocates nothing.
 
-from shared.compat import const, ticks_add, ticks_diff
+from shared.compat import const, ticks_diff
 from shared.controllers import make
 from shared.experiment import DONE, Experiment
 from shared.pulse import PulseTimer
@@ -87,7 +87,7 @@ class Channel:
         self._drive(CLOSED)
 
     def clear(self):
-        self.faults &= F_NOLUT if self.lut is None and self.controller_name == "inverse" else 0
+        self.faults &= F_NOLUT if self.lut is None else 0  # no table is no fault one can clear
         self.moved_pa = self.p_pa
 
     def fault_text(self):

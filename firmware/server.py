@@ -156,8 +156,7 @@ class Server:
     def cmd_stop(self, args):
         for c in self.channels:
             c.stop()
-        if self.exp_channel >= 0:
-            self.exp_channel = -1
+        self.exp_channel = -1
         self.upload = None
         if self.on_stop:
             self.on_stop()

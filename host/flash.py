@@ -17,6 +17,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from host.toolchain import find as tool  # noqa: E402
 BUILD = ROOT / "build" / "board"
 BOARD_PACKAGES = ("shared", "firmware")
 CONFIGS = {"pico": ROOT / "firmware/config.json", "esp32": ROOT / "firmware/config-esp32.json"}
@@ -25,11 +27,6 @@ TIMEOUT_S = 60
 
 class FlashError(Exception):
     pass
-
-
-def tool(name):
-    here = Path(sys.executable).parent / name
-    return str(here) if here.exists() else shutil.which(name)
 
 
 def board_sources():

@@ -27,10 +27,10 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 import tty
 from pathlib import Path
 
+from host.toolchain import find
 from sim.faults import KINDS, POWER_OFF_US, STALL_US, Fault
 from sim.plugin import PlantSpecError, add_plant_options, die, make_plant
 
@@ -45,11 +45,6 @@ REP = struct.Struct("<11HI")
 NAK = 0xFFFF
 I2C_BASE = 0x28
 TRACE = bool(os.environ.get("PNEU_VBOARD_TRACE"))  # log everything the board prints to stderr
-
-
-def micropython_exe():
-    here = Path(sys.executable).parent / "micropython"
-    return str(here) if here.exists() else shutil.which("micropython")
 
 
 def adc_u16(kpa, range_kpa=103.421):
@@ -117,7 +112,7 @@ class VirtualBoard:
         self.wiring = Wiring(self.fs)
         master, slave = pty.openpty()
         tty.setraw(slave)
-        cmd = [micropython_exe()]
+        cmd = [find("micropython")]
         if run_main and (self.fs / "main.py").exists():
             cmd += ["-i", "main.py"]
         self.generation += 1
@@ -348,7 +343,7 @@ def main(argv=None):
     ap.add_argument("--fault", choices=sorted(KINDS), help="inject this fault on channel 0 (see sim/faults.py)")
     ap.add_argument("--fault-at", type=float, default=5.0, metavar="S", help="plant time of the fault, s (default 5)")
     args = ap.parse_args(argv)
-    if micropython_exe() is None:
+    if find("micropython") is None:
         die("the virtual board needs the MicroPython unix port (make venv installs it)", 1)
     try:
         plants = [make_plant(args.orifice, args.plant, args.plant_args) for _ in range(args.channels)]

@@ -60,6 +60,3 @@ def run(plant, signal, dt_s=1e-3):
         out["charge"].append(c)
         out["discharge"].append(d)
     return out
-
-
-

@@ -7,22 +7,15 @@ interpreter cannot exist on this platform (the unix-port wheel is Linux x86_64 /
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from host.toolchain import find
+
 ROOT = Path(__file__).resolve().parent.parent
-BIN = Path(sys.executable).parent
-
-
-def tool(name):
-    found = BIN / name
-    return str(found) if found.exists() else shutil.which(name)
-
-
-MICROPYTHON = tool("micropython")
-MPY_CROSS = tool("mpy-cross")
+MICROPYTHON = find("micropython")
+MPY_CROSS = find("mpy-cross")
 NODE = shutil.which("node")
 WASM_READY = (ROOT / "node_modules/@micropython/micropython-webassembly-pyscript").is_dir()
 

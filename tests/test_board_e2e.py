@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from host.link import Link
-from tests.targets import ROOT, needs_micropython
+from tests.targets import needs_micropython
 from tests.vboard import VBoard, run
 
 pytestmark = needs_micropython

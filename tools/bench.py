@@ -8,7 +8,6 @@ import argparse
 import json
 import os
 import platform
-import shutil
 import statistics
 import subprocess
 import sys
@@ -20,6 +19,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
+from host.toolchain import find  # noqa: E402
 from sim.plant import Plant  # noqa: E402
 
 REPEATS = 5
@@ -53,8 +53,7 @@ def core_costs(interp):
     if interp == "cpython":
         cmd, env = [sys.executable, "tools/bench_core.py"], dict(os.environ, PYTHONPATH=str(ROOT))
     else:
-        exe = Path(sys.executable).parent / "micropython"
-        exe = str(exe) if exe.exists() else shutil.which("micropython")
+        exe = find("micropython")
         if not exe:
             return None
         cmd, env = [exe, "tools/bench_core.py"], dict(os.environ, MICROPYPATH=f"{ROOT}:.frozen")
@@ -172,8 +171,8 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
 
 
 def firmware_section():
-    exe = Path(sys.executable).parent / "micropython"
-    if not exe.exists():
+    exe = find("micropython")
+    if not exe:
         return ["## Firmware", "", "(no MicroPython unix port on this platform)", ""]
     out = subprocess.run([str(exe), "tools/bench_firmware.py"], cwd=ROOT, env=dict(os.environ, MICROPYPATH=f"{ROOT}:.frozen"),
                          capture_output=True, text=True, check=True).stdout

@@ -16,6 +16,10 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from host.toolchain import find  # noqa: E402
+
 TARGET = ROOT / "tools/replay_target.py"
 
 
@@ -23,8 +27,7 @@ def command(interp, trace):
     if interp == "cpython":
         return [sys.executable, str(TARGET), str(trace)], dict(os.environ, PYTHONPATH=str(ROOT))
     if interp == "micropython":
-        exe = Path(sys.executable).parent / "micropython"
-        exe = str(exe) if exe.exists() else shutil.which("micropython")
+        exe = find("micropython")
         if not exe:
             raise SystemExit("error: no micropython on this machine (make venv installs the unix port)")
         return [exe, str(TARGET), str(trace)], dict(os.environ, MICROPYPATH=f"{ROOT}:.frozen")

@@ -1,7 +1,7 @@
 # Corrupt blobs, cut writes and protocol garbage, on every interpreter (issue: reliability).
 
 from shared.blob import BlobError, parse
-from tests.core.fakes import CONFIG, ask, boot, run_ms, scratch_store, write_file
+from tests.core.fakes import CONFIG, ask, boot, scratch_store, write_file
 from tests.core.fixtures import Lcg, raises, synthetic_blob
 
 FUZZ_LINES = 20000  # tests/test_reliability.py runs 100 000 on the unix port

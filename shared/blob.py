@@ -140,3 +140,11 @@ def meta_dict(text):
             k, v = line.split("=", 1)
             out[k] = v
     return out
+
+
+def reseal(buf):
+    """Rewrite the CRC of a blob held in a bytearray whose tables were changed in place."""
+    n = len(buf) - CRC_SIZE
+    c = crc32(memoryview(buf)[:n]) & 0xFFFFFFFF
+    for k in range(CRC_SIZE):
+        buf[n + k] = (c >> (8 * k)) & 0xFF

@@ -5,10 +5,12 @@
 
 from shared.hysteresis import Hysteresis
 from shared.inverse import PERIOD_US, Inverse
+from shared.inverse_plus import ALL, InversePlus
 from shared.safety import Safety
 from shared.valves import CLOSED
 
-NAMES = ("off", "hysteresis", "inverse")
+NAMES = ("off", "hysteresis", "inverse", "inverse-plus")
+NEEDS_LUT = ("inverse", "inverse-plus")
 DEFAULTS = {
     "max_pa": 70000,  # ceiling: above it the controller vents
     "min_pa": -5000,  # floor: below it both valves stay closed
@@ -16,6 +18,10 @@ DEFAULTS = {
     "period_us": PERIOD_US,
     "band_infl_pa": 14420,
     "band_defl_pa": 6560,
+    "plus_opts": ALL,  # inverse-plus: the refinements switched on (bits of shared/inverse_plus.py)
+    "lead_us": 35000,  # inverse-plus TRACK: aim this far ahead on a moving reference
+    "dwell_us": 60000,  # inverse-plus ECONOMY: least time between pulses on a moving reference
+    "adapt_step": 64,  # inverse-plus ADAPT: largest relative table step, in 1/256 (<= 256)
 }
 
 
@@ -47,8 +53,13 @@ def make(name, cfg, lut=None):
         return Off(safety)
     if name == "hysteresis":
         return Hysteresis(cfg["band_infl_pa"], cfg["band_defl_pa"], safety)
+    if name in NEEDS_LUT and lut is None:
+        raise ValueError("the %s controller needs a LUT" % name)
     if name == "inverse":
-        if lut is None:
-            raise ValueError("the inverse controller needs a LUT")
         return Inverse(lut, safety, cfg["period_us"])
+    if name == "inverse-plus":
+        if not 0 <= cfg["plus_opts"] <= ALL or not 1 <= cfg["adapt_step"] <= 256:
+            raise ValueError("plus_opts must lie in 0..%d and adapt_step in 1..256" % ALL)
+        return InversePlus(lut, safety, cfg["plus_opts"], cfg["period_us"], cfg["lead_us"], cfg["dwell_us"],
+                           cfg["adapt_step"])
     raise ValueError("unknown controller '%s' (choose from %s)" % (name, ", ".join(NAMES)))

@@ -20,6 +20,8 @@ class Lut:
         self.max_on_us = max(self.infl.t_max, self.defl.t_max) * self.unit_us
         self._i = 0  # last _locate: pressure row and remainder in Pa (scratch, overwritten)
         self._fp = 0
+        self._j = 0  # last _locate_e: error column and remainder in Pa (scratch)
+        self._fe = 0
 
     def _locate(self, t, p_pa):
         dp = t.dp_pa
@@ -50,6 +52,38 @@ class Lut:
         self._locate(t, p_pa)
         return self._zone(t)
 
+    def _locate_e(self, t, e):
+        de = t.de_pa
+        v = e - t.e0_pa
+        if v <= 0:
+            self._j = 0
+            self._fe = 0
+            return
+        j = v // de
+        if j >= t.ne - 1:
+            self._j = t.ne - 2
+            self._fe = de
+        else:
+            self._j = j
+            self._fe = v - j * de
+
+    def _units(self, t):
+        # Bilinear on-time (table units, unclamped) at the last _locate and _locate_e.
+        buf = t.buf
+        dp = t.dp_pa
+        de = t.de_pa
+        fp = self._fp
+        fe = self._fe
+        o = t.table_off + 2 * (self._i * t.ne + self._j)
+        c00 = buf[o] | (buf[o + 1] << 8)
+        c01 = buf[o + 2] | (buf[o + 3] << 8)
+        o += 2 * t.ne
+        c10 = buf[o] | (buf[o + 1] << 8)
+        c11 = buf[o + 2] | (buf[o + 3] << 8)
+        a = c00 + ((c10 - c00) * fp + (dp >> 1)) // dp
+        b = c01 + ((c11 - c01) * fp + (dp >> 1)) // dp
+        return a + ((b - a) * fe + (de >> 1)) // de
+
     def on_time_us(self, p_pa, err_pa):
         if err_pa > 0:
             t = self.infl
@@ -62,30 +96,8 @@ class Lut:
         self._locate(t, p_pa)
         if e < self._zone(t):
             return 0
-        de = t.de_pa
-        v = e - t.e0_pa
-        if v <= 0:
-            j = 0
-            fe = 0
-        else:
-            j = v // de
-            if j >= t.ne - 1:
-                j = t.ne - 2
-                fe = de
-            else:
-                fe = v - j * de
-        buf = t.buf
-        dp = t.dp_pa
-        fp = self._fp
-        o = t.table_off + 2 * (self._i * t.ne + j)
-        c00 = buf[o] | (buf[o + 1] << 8)
-        c01 = buf[o + 2] | (buf[o + 3] << 8)
-        o += 2 * t.ne
-        c10 = buf[o] | (buf[o + 1] << 8)
-        c11 = buf[o + 2] | (buf[o + 3] << 8)
-        a = c00 + ((c10 - c00) * fp + (dp >> 1)) // dp
-        b = c01 + ((c11 - c01) * fp + (dp >> 1)) // dp
-        c = a + ((b - a) * fe + (de >> 1)) // de
+        self._locate_e(t, e)
+        c = self._units(t)
         if c > t.t_max:
             c = t.t_max
         return c * self.unit_us

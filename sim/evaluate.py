@@ -17,11 +17,12 @@ from pathlib import Path
 
 from shared.controllers import config, make
 from shared.hysteresis import TABLE_I_BANDS_PA
+from shared.inverse_plus import ALL, OPTION_NAMES
 from shared.lut import Lut
 from sim import loop, metrics, oracle, signals
 from sim.plugin import PlantSpecError, add_plant_options, die, make_plant
 
-CONTROLLERS = ("hysteresis", "inverse", "pid-pwm", "oracle")
+CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "pid-pwm", "oracle")
 CACHE = Path("results") / "cache"
 DT_S = 1e-3
 
@@ -60,14 +61,15 @@ def calibrated_lut(orifice, spec, args, log=None):
     samples = []
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
-    blob, _ = build_blob(samples, t_max, {"plant": plant_key(orifice, spec, args), "plan": "fast"})
+    meta = {"plant": plant_key(orifice, spec, args), "plan": "fast", "supply_kpa": rig.info()["supply_kpa"]}
+    blob, _ = build_blob(samples, t_max, {k: v for k, v in meta.items() if v != ""})
     CACHE.mkdir(parents=True, exist_ok=True)
     path.write_bytes(blob)
     return blob
 
 
 def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=None, bands=None, trace_path=None,
-             log=None):
+             log=None, plus_opts=ALL, ss_after_pulses=0):
     """Run one closed loop; returns (metrics dict, run records)."""
     sig = signals.get(signal) if isinstance(signal, str) else signal
     plant = make_plant(orifice, spec, args)
@@ -80,10 +82,11 @@ def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=Non
         b_infl, b_defl = bands_for(orifice, spec, args, bands)
         cfg = config(dict(cfg_over, band_infl_pa=b_infl, band_defl_pa=b_defl))
         ctl = make("hysteresis", cfg)
-    elif controller == "inverse":
+    elif controller in ("inverse", "inverse-plus"):
         blob = lut_blob if lut_blob is not None else calibrated_lut(orifice, spec, args, log)
-        cfg = config(cfg_over)
-        ctl = make("inverse", cfg, Lut(blob))
+        cfg = config(dict(cfg_over, plus_opts=plus_opts) if controller == "inverse-plus" else cfg_over)
+        # inverse-plus adapts its table in place: give it a copy, never the caller's blob
+        ctl = make(controller, cfg, Lut(bytearray(blob)))
     elif controller == "pid-pwm":
         from sim.pidpwm import PidPwm
         from sim.tune import gains_for
@@ -98,7 +101,26 @@ def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=Non
     finally:
         if trace:
             trace.close()
-    return metrics.summary(run, sig), run
+    return metrics.summary(run, sig, ss_after_pulses), run
+
+
+def parse_opts(text):
+    """inverse-plus options: 'all', 'none', or names joined by ',' ('-name' drops one from all)."""
+    names = dict(OPTION_NAMES)
+    if text in ("all", ""):
+        return ALL
+    if text == "none":
+        return 0
+    parts = text.split(",")
+    drop = all(p.startswith("-") for p in parts)
+    opts = ALL if drop else 0
+    for p in parts:
+        bit = names.get(p.lstrip("-"))
+        if bit is None or p.startswith("-") != drop:
+            raise ValueError(f"--plus-opts {text!r}: use all, none, names from {', '.join(names)}, "
+                             "or -name,... to drop some")
+        opts = opts & ~bit if drop else opts | bit
+    return opts
 
 
 def plot_run(run, path, title):
@@ -129,7 +151,13 @@ def main(argv=None):
     ap.add_argument("--controller", required=True, choices=CONTROLLERS)
     ap.add_argument("--signal", required=True, help="large-step | small-step | dynamic | FILE.csv (t_s,ref_kpa)")
     add_plant_options(ap)
-    ap.add_argument("--lut", help="LUT blob for inverse (default: calibrate this plant first)")
+    ap.add_argument("--lut", help="LUT blob for inverse(-plus), e.g. calibrated on another plant "
+                    "(default: calibrate this plant first)")
+    ap.add_argument("--plus-opts", default="all", help="inverse-plus refinements: all | none | "
+                    "residual,track,adapt,supply,economy | -name,... (all but those)")
+    ap.add_argument("--repeat", type=int, default=1, help="run a step signal N times over (drift studies)")
+    ap.add_argument("--ss-after-pulses", type=int, default=0, metavar="N",
+                    help="SS RMSE only over samples after the Nth valve opening")
     ap.add_argument("--bands", help="hysteresis bands INFL,DEFL in kPa (default: Table I)")
     ap.add_argument("--json", action="store_true", help="print one JSON object of metrics")
     ap.add_argument("--plot", metavar="FILE.png", help="draw reference, pressure and valve states")
@@ -137,7 +165,10 @@ def main(argv=None):
     a = ap.parse_args(argv)
     try:
         sig = signals.get(a.signal)
-    except signals.SignalError as e:
+        if a.repeat != 1:
+            sig = signals.repeat(sig, a.repeat)
+        plus_opts = parse_opts(a.plus_opts)
+    except ValueError as e:
         die(str(e))
     if a.controller == "oracle" and not sig.is_step:
         die("the oracle is defined for step signals only")
@@ -160,10 +191,11 @@ def main(argv=None):
         except ValueError as e:
             die(f"--lut {a.lut}: {e}")
     if a.trace and a.controller in ("oracle", "pid-pwm"):
-        die("--trace records the shared/ controllers (hysteresis, inverse)")
+        die("--trace records the shared/ controllers (hysteresis, inverse, inverse-plus)")
     try:
         res, run = evaluate(a.controller, sig, a.orifice, a.plant, a.plant_args or None, blob, bands, a.trace,
-                            log=lambda m: print(m, file=sys.stderr))
+                            log=lambda m: print(m, file=sys.stderr), plus_opts=plus_opts,
+                            ss_after_pulses=a.ss_after_pulses)
     except PlantSpecError as e:
         die(str(e))
     if a.plot:

@@ -47,10 +47,13 @@ def run(plant, controller, reference, duration_s, p0_kpa, dt_s=1e-3, trace=None)
     sensed = p0_kpa
     now = 0
     has_true = hasattr(plant, "true_kpa")
+    feed_supply = hasattr(plant, "sensed_supply_kpa") and hasattr(controller, "supply_pa")
     for k in range(n):
         t = k * dt_s
         ref = reference(t)
         p_pa, ref_pa = to_pa(sensed), to_pa(ref)
+        if feed_supply:
+            controller.supply_pa = to_pa(plant.sensed_supply_kpa)
         bits = controller.update(now, p_pa, ref_pa)
         if trace:
             trace.tick(now, p_pa, ref_pa, bits)

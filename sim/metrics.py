@@ -23,8 +23,8 @@ def steady_mask(t, signal):
     return t > signal.ss_from_s
 
 
-def ss_rmse(t, ref, p, signal):
-    m = steady_mask(t, signal)
+def ss_rmse(t, ref, p, signal, after_s=0.0):
+    m = steady_mask(t, signal) & (np.asarray(t, float) > after_s)
     return rmse(np.asarray(ref)[m], np.asarray(p)[m]) if m.any() else float("nan")
 
 
@@ -54,9 +54,24 @@ def step_responses(t, p, signal):
     return out
 
 
-def summary(run, signal):
+def opening_times(t, *valves):
+    """Sorted times of the valve opening events (0 -> 1), over both valves."""
+    out = []
+    for v in valves:
+        v = np.asarray(v, int)
+        on = np.flatnonzero(np.diff(np.concatenate(([0], v))) == 1)
+        out.extend(np.asarray(t, float)[on])
+    return sorted(out)
+
+
+def summary(run, signal, ss_after_pulses=0):
+    """Metrics of a run; with ss_after_pulses=N the SS RMSE only counts samples after the Nth opening."""
     t, ref, p = run["t"], run["ref"], run["p"]
-    res = {"rmse_kpa": rmse(ref, p), "ss_rmse_kpa": ss_rmse(t, ref, p, signal),
+    after = 0.0
+    if ss_after_pulses:
+        opens = opening_times(t, run["charge"], run["discharge"])
+        after = opens[ss_after_pulses - 1] if len(opens) >= ss_after_pulses else float("inf")
+    res = {"rmse_kpa": rmse(ref, p), "ss_rmse_kpa": ss_rmse(t, ref, p, signal, after),
            "switches": switches(run["charge"], run["discharge"])}
     if signal.is_step:
         steps = step_responses(t, p, signal)

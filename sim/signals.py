@@ -97,6 +97,17 @@ def from_csv(path):
     return Signal(str(path), points[-1][0], points[0][1], steps, fn=_held(steps))
 
 
+def repeat(signal, n):
+    """A step signal played n times over, back to back (the drift studies' longer runs)."""
+    if n < 1:
+        raise SignalError(f"--repeat {n}: must be at least 1")
+    if not signal.is_step:
+        raise SignalError("--repeat applies to step signals")
+    d = signal.duration_s
+    steps = [(a + k * d, b + k * d, ref) for k in range(n) for a, b, ref in signal.steps]
+    return Signal(f"{signal.name}x{n}", d * n, signal.p0_kpa, steps, fn=_held(steps))
+
+
 BUILT_IN = {"large-step": large_step, "small-step": small_step, "dynamic": dynamic}
 
 

@@ -1,0 +1,224 @@
+# inverse-plus: the paper's inverse controller with five refinements, each one bit of `opts`
+# so that its effect can be measured alone (the ablation in BENCHMARKS.md).
+#   RESIDUAL  after a pulse, wait the settle time learned from the pulses so far (the time the
+#             pressure took to stop moving), not the calibration's fixed wait, then correct
+#             once more if the error exceeds the table's resolution at that pressure.
+#   TRACK     on a moving reference (slope from the reference itself), aim lead_us ahead, where
+#             the reference will be when the pulse's effect lands; do not wait for relaxation
+#             between pulses, and let an open pulse's length follow the error every period.
+#   ADAPT     every undisturbed settled pulse updates the table in RAM (shared/adapt.py).
+#   SUPPLY    charge on-times scaled by the flow at the calibration supply over the flow at
+#             the present one (shared/supply.py); set supply_pa before update(), 0 = unknown.
+#   ECONOMY   reference moves below JUMP_PA per tick are not steps (a chirp does not fire
+#             every tick); on a moving reference a valve reopens only dwell_us after the last
+#             pulse closed; the valve that undoes the last pulse's overshoot opens only for an
+#             error over twice the resolution; inside the dead zone nothing opens.
+# Integers only; update() allocates nothing.
+
+from shared.adapt import Adapter
+from shared.blob import meta_dict
+from shared.compat import const, ticks_add, ticks_diff
+from shared.pulse import PULSE, PulseTimer
+from shared.supply import SCALE_ONE, scale
+from shared.valves import CHARGE, DISCHARGE
+
+RESIDUAL = const(1)
+TRACK = const(2)
+ADAPT = const(4)
+SUPPLY = const(8)
+ECONOMY = const(16)
+ALL = const(31)
+OPTION_NAMES = (("residual", RESIDUAL), ("track", TRACK), ("adapt", ADAPT), ("supply", SUPPLY),
+                ("economy", ECONOMY))
+
+JUMP_PA = const(500)  # a reference change this large within one tick is a step
+_BLOCK = const(50)  # settle detection: means over blocks of this many samples ...
+_QUIET_PA_S = const(150)  # ... that differ by less than this slope, _QUIET_BLOCKS times in a row,
+_QUIET_BLOCKS = const(4)  # mean "settled" (a turning point of the relaxation is quiet only briefly)
+_REST = const(0)
+_RELAX = const(1)
+
+
+class InversePlus:
+    def __init__(self, lut, safety, opts=ALL, period_us=10000, lead_us=35000, dwell_us=60000, adapt_step=64):
+        self.lut = lut
+        self.safety = safety
+        self.opts = opts
+        self.period_us = period_us
+        self.lead_us = lead_us
+        self.dwell_us = dwell_us
+        self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
+        self.adapter = Adapter(lut, adapt_step) if opts & ADAPT else None
+        cal = meta_dict(lut.header["meta"]).get("supply_kpa", "")
+        try:
+            self.cal_supply_pa = int(float(cal) * 1000)
+        except ValueError:
+            self.cal_supply_pa = 0  # no calibration supply recorded: no compensation
+        self.supply_pa = 0  # the receiver sensor's reading, set by the caller
+        self.settle_est_us = lut.settle_us  # learned; starts at the calibration's wait
+        self.reset()
+
+    def reset(self):
+        self.timer.abort()
+        self.primed = False
+        self.last_ref = 0
+        self.next_decision = 0
+        self.pulses = 0
+        self.phase = _REST
+        self.clean = False  # the pulse under way is an undisturbed observation
+        self.last_valve = 0  # valve of the last pulse since the last reference step
+        self.pulse_valve = CHARGE  # valve of the pulse under observation
+        self.ended_at = 0  # tick the last pulse closed
+        self.p0_pa = 0  # settled pressure the pulse started from
+        self.on_units = 0  # its on-time in table units, before supply scaling
+        self.ref_then = 0  # reference at the previous decision, for the slope
+        self.slope = 0  # Pa/s
+        self.n = 0  # settle detection block: samples, sum, and the previous block's sum
+        self.sum = 0
+        self.prev_sum = -1
+        self.block_at = 0
+        self.mean_pa = 0  # mean of the last full block
+        self.calm = False
+        self.quiet_run = 0
+
+    # -- settle detection, learning, adaptation ------------------------------------------------
+    def _block(self, now_us, p_pa):
+        # Block means of the pressure.  Returns True when a block completes quiet (its mean
+        # within the quiet slope of the previous one); self.calm says the same with 3x slack.
+        if self.n == 0:
+            self.block_at = now_us
+        self.n += 1
+        self.sum += p_pa
+        if self.n < _BLOCK:
+            return False
+        dt_ms = ticks_diff(now_us, self.block_at) // 1000 + 1
+        thr = _QUIET_PA_S * dt_ms // 1000 * _BLOCK + _BLOCK
+        d = self.sum - self.prev_sum
+        if d < 0:
+            d = -d
+        first = self.prev_sum < 0
+        self.prev_sum = self.sum
+        self.mean_pa = self.sum // _BLOCK
+        self.n = 0
+        self.sum = 0
+        self.calm = not first and d <= 3 * thr
+        self.quiet_run = self.quiet_run + 1 if not first and d <= thr else 0
+        return self.quiet_run >= _QUIET_BLOCKS
+
+    def _conclude(self, now_us, quiet):
+        # The pulse's relaxation is over (quiet), or as good as over (calm, when the next pulse
+        # is due): learn how long a quiet one took, and adapt from a clean one.
+        self.phase = _REST
+        if quiet:
+            took = ticks_diff(now_us, self.ended_at)
+            self.settle_est_us += (took - self.settle_est_us) >> 2
+        if self.clean and (quiet or self.calm) and self.adapter is not None:
+            self.adapter.observe(self.pulse_valve, self.p0_pa, self.on_units, self.mean_pa - self.p0_pa)
+        self.clean = False
+
+    # -- firing ---------------------------------------------------------------------------
+    def _fire(self, now_us, p_pa, err, step):
+        lut = self.lut
+        on_us = lut.on_time_us(p_pa, err)
+        if on_us <= 0:
+            return False
+        valve = CHARGE if err > 0 else DISCHARGE
+        if self.opts & ECONOMY and not step and self.last_valve and valve != self.last_valve:
+            if (err if err > 0 else -err) < 2 * lut.resolution_pa(p_pa, err):
+                return False  # undoing an overshoot this small would only start a see-saw
+        self.on_units = on_us // lut.unit_us
+        if self.phase == _RELAX and not self.timer.state:
+            self._conclude(now_us, False)
+        self.clean = self.phase == _REST and not self.timer.state and self.calm
+        self.p0_pa = self.mean_pa
+        self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
+        self.pulse_valve = valve
+        self.last_valve = valve
+        self.pulses += 1
+        return True
+
+    def _scaled(self, valve, on_us, p_pa, err):
+        if valve == CHARGE and self.opts & SUPPLY and self.cal_supply_pa > 0 and self.supply_pa > 0:
+            s = scale(self.cal_supply_pa, self.supply_pa, p_pa + (err >> 1))
+            if s != SCALE_ONE:
+                return (on_us >> 3) * s >> 5
+        return on_us
+
+    def _closed(self, now_us):
+        # A pulse just closed: watch its relaxation from here.
+        self.phase = _RELAX
+        self.ended_at = now_us
+        self.n = 0
+        self.sum = 0
+        self.prev_sum = -1
+        self.calm = False
+        self.quiet_run = 0
+
+    def _retime(self, now_us, p_pa, err):
+        # A moving reference: the open pulse's length follows the error (it closes as soon
+        # as the table says the change already made is enough).
+        on_us = self.lut.on_time_us(p_pa, err)
+        valve = CHARGE if err > 0 else DISCHARGE
+        self.clean = False
+        if on_us <= 0 or valve != self.timer.valve:
+            self.timer.abort()
+            self._closed(now_us)
+        else:
+            self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
+
+    def _aim(self, ref_pa, p_pa):
+        if not self.opts & TRACK:
+            return ref_pa
+        return ref_pa + self.slope * (self.lead_us // 1000) // 1000
+
+    def update(self, now_us, p_pa, ref_pa):
+        pulsing = self.timer.state == PULSE
+        self.timer.update(now_us)
+        if pulsing and self.timer.state != PULSE:
+            self._closed(now_us)
+        quiet = self._block(now_us, p_pa)
+        if self.phase == _RELAX and not self.timer.state:
+            waited = ticks_diff(now_us, self.ended_at)
+            if quiet or waited >= 4 * self.lut.settle_us:
+                self._conclude(now_us, quiet)
+        d = ref_pa - self.last_ref
+        if self.opts & (ECONOMY | TRACK):
+            step = d >= JUMP_PA or d <= -JUMP_PA
+        else:
+            step = d != 0
+        if not self.primed:
+            step = True
+            self.primed = True
+            self.ref_then = ref_pa
+        self.last_ref = ref_pa
+        if step:
+            self.slope = 0
+            self.ref_then = ref_pa
+            self.last_valve = 0
+            self.next_decision = ticks_add(now_us, self.period_us)
+            was = self.timer.state == PULSE
+            if was:
+                self.clean = False  # cut short: no observation
+            if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and was:
+                self.timer.abort()  # the old pulse no longer fits the new reference
+                self._closed(now_us)
+        elif ticks_diff(now_us, self.next_decision) >= 0:
+            self.next_decision = ticks_add(now_us, self.period_us)
+            s = (ref_pa - self.ref_then) * (1000000 // self.period_us)
+            self.slope = (self.slope + s) >> 1
+            self.ref_then = ref_pa
+            moving = self.opts & TRACK and (self.slope > 100 or self.slope < -100)
+            if self.timer.state == PULSE:
+                if moving:
+                    self._retime(now_us, p_pa, self._aim(ref_pa, p_pa) - p_pa)
+            else:
+                waited = ticks_diff(now_us, self.ended_at)
+                if moving:  # no waiting for the relaxation; with ECONOMY, a least dwell
+                    ready = not self.opts & ECONOMY or waited >= self.dwell_us
+                elif self.opts & RESIDUAL:
+                    ready = self.phase == _REST or waited >= self.settle_est_us
+                else:
+                    ready = waited >= self.lut.settle_us
+                if ready:
+                    self._fire(now_us, p_pa, self._aim(ref_pa, p_pa) - p_pa, False)
+        return self.safety.limit(now_us, p_pa, self.timer.valve)

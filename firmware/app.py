@@ -17,6 +17,8 @@ from shared.lut import Lut
 
 CONFIG = "config.json"
 STALL_US = 100000  # the loop must tick at least this often
+PERSIST_UPDATES = 8  # an adapted table is saved after this many updates ...
+PERSIST_US = 60000000  # ... and at most once a minute (flash wears)
 
 
 def boards():
@@ -80,6 +82,7 @@ class Board:
         self.supply = None
         self.wdt = None
         self.last_step = self.clock.ticks_us()  # the timer guard watches it
+        self.persisted_at = self.last_step
         try:
             self._boot()
         except C.ConfigError as e:
@@ -106,7 +109,7 @@ class Board:
         for k, c in enumerate(self.cfg["channels"]):
             sensor = self._sensor(profile, c["sensor"], buses)
             lut, lut_error = None, None
-            _, lut, lut_error = self.store.load(c["lut"], Lut)
+            _, lut, lut_error = self.store.load(c["lut"], lambda d: Lut(bytearray(d)))
             if lut_error:
                 self.problems.append("channel %d: %s" % (k, lut_error))
             cfg = dict(ctl)
@@ -175,9 +178,13 @@ class Board:
         # One loop iteration: tick every channel, then serve the serial line.
         self.last_step = now_us
         faults = 0
+        supply = self.supply.read() if self.supply is not None else 0
         for ch in self.channels:
-            ch.tick(now_us, ch.reference.read(now_us))
+            ch.tick(now_us, ch.reference.read(now_us), supply)
             faults |= ch.faults
+        if ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
+            self.persisted_at = now_us
+            self._persist()
         if self.pump is not None and faults & (F_LEAK | F_OVER | F_STUCK):
             self.pump.set(0)
         self.server.poll(now_us)
@@ -188,6 +195,17 @@ class Board:
             self.server.feed(b)
         if self.wdt is not None:
             self.wdt.feed()
+
+    def _persist(self):
+        # Adapted tables (inverse-plus) go to flash atomically; a failed write keeps the old file.
+        for ch in self.channels:
+            data = ch.adapted_blob(PERSIST_UPDATES)
+            if data is None:
+                continue
+            try:
+                self.store.write(ch.lut_name, data, Lut)
+            except (OSError, ValueError) as e:
+                self.serial.write("# channel %d: adapted table not saved (%s)" % (ch.index, e))
 
     def close_all(self):
         for ch in self.channels:

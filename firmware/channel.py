@@ -7,7 +7,8 @@
 # closes both valves (its reading cannot be trusted).  tick() allocates nothing.
 
 from shared.compat import const, ticks_diff
-from shared.controllers import make
+from shared.blob import reseal
+from shared.controllers import NEEDS_LUT, make
 from shared.experiment import DONE, Experiment
 from shared.pulse import PulseTimer
 from shared.valves import CHARGE, CLOSED, DISCHARGE
@@ -63,7 +64,7 @@ class Channel:
 
     def set_controller(self, name):
         # Returns an error string, or None.
-        if name == "inverse" and self.lut is None:
+        if name in NEEDS_LUT and self.lut is None:
             self.faults |= F_NOLUT
             self.controller_name = "off"
             self.ctl = make("off", self.cfg)
@@ -77,8 +78,20 @@ class Channel:
     def set_lut(self, lut):
         self.lut = lut
         self.lut_error = None
-        if self.controller_name == "inverse" or self.faults & F_NOLUT:
+        if self.controller_name in NEEDS_LUT:
+            self.set_controller(self.controller_name)
+        elif self.faults & F_NOLUT:
             self.set_controller("inverse")
+
+    def adapted_blob(self, min_updates):
+        # The adapted table, resealed, once inverse-plus has made min_updates changes since the
+        # last call; else None.  Called from the loop, never from tick().
+        ad = getattr(self.ctl, "adapter", None)
+        if ad is None or ad.dirty < min_updates:
+            return None
+        ad.dirty = 0
+        reseal(self.lut.data)
+        return bytes(self.lut.data)
 
     def stop(self):
         self.timer.abort()
@@ -150,7 +163,7 @@ class Channel:
         elif ticks_diff(now_us, self.moved_at) > _STUCK_US:
             self.faults |= F_STUCK
 
-    def tick(self, now_us, ref_pa):
+    def tick(self, now_us, ref_pa, supply_pa=0):
         # Read, check, decide, drive.  Returns the valve bits driven.
         self.now = now_us
         p = self.sensor.read()
@@ -160,6 +173,8 @@ class Channel:
         if p > self.cfg["max_pa"] and not self.faults & F_SENSOR:
             self.faults |= F_OVER
         if self.faults & (F_OVER | F_SENSOR | F_STUCK | F_LEAK | F_STALL):
+            if self.mode == CONTROL:
+                self.ctl.reset()  # a pulse under a fault is no observation to learn from
             self.timer.abort()
             self.experiment.abort()
             if self.faults & (F_SENSOR | F_STALL):
@@ -182,6 +197,8 @@ class Channel:
                 self.mode = CONTROL
                 self.ctl.reset()
         else:
+            if self.controller_name == "inverse-plus":
+                self.ctl.supply_pa = supply_pa
             bits = self.ctl.update(now_us, p, ref_pa)
         self._drive(bits)
         return self.out

@@ -5,7 +5,7 @@ import json
 
 SENSOR_TYPES = ("analog", "i2c")
 REFERENCE_SOURCES = ("serial", "analog", "sequence", "buttons")
-CONTROLLERS = ("inverse", "hysteresis", "off")
+from shared.protocol import CONTROLLERS
 
 
 class ConfigError(ValueError):

@@ -189,7 +189,7 @@ class Server:
             if crc32(data) & 0xFFFFFFFF != crc:
                 raise P.ProtocolError(P.CRC, "upload CRC mismatch; table not changed")
             try:
-                lut = Lut(bytes(data))
+                lut = Lut(bytearray(data))
             except ValueError as e:
                 raise P.ProtocolError(P.CRC, "upload is not a valid LUT (%s); table not changed" % e)
             if self.store is not None:

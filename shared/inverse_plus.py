@@ -48,7 +48,8 @@ class InversePlus:
         self.lead_us = lead_us
         self.dwell_us = dwell_us
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
-        self.adapter = Adapter(lut, adapt_step) if opts & ADAPT else None
+        # adaptation writes into the table: only a LUT read from a bytearray can take it
+        self.adapter = Adapter(lut, adapt_step) if opts & ADAPT and isinstance(lut.data, bytearray) else None
         cal = meta_dict(lut.header["meta"]).get("supply_kpa", "")
         try:
             self.cal_supply_pa = int(float(cal) * 1000)
@@ -64,6 +65,7 @@ class InversePlus:
         self.last_ref = 0
         self.next_decision = 0
         self.pulses = 0
+        self.fresh = True  # no pulse since reset
         self.phase = _REST
         self.clean = False  # the pulse under way is an undisturbed observation
         self.last_valve = 0  # valve of the last pulse since the last reference step
@@ -135,6 +137,7 @@ class InversePlus:
         self.pulse_valve = valve
         self.last_valve = valve
         self.pulses += 1
+        self.fresh = False
         return True
 
     def _scaled(self, valve, on_us, p_pa, err):
@@ -176,6 +179,8 @@ class InversePlus:
         self.timer.update(now_us)
         if pulsing and self.timer.state != PULSE:
             self._closed(now_us)
+        if p_pa > self.safety.max_pa or p_pa < self.safety.min_pa:
+            self.clean = False  # a reading the limits refuse: no observation to learn from
         quiet = self._block(now_us, p_pa)
         if self.phase == _RELAX and not self.timer.state:
             waited = ticks_diff(now_us, self.ended_at)
@@ -199,8 +204,8 @@ class InversePlus:
             was = self.timer.state == PULSE
             if was:
                 self.clean = False  # cut short: no observation
-            if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and was:
-                self.timer.abort()  # the old pulse no longer fits the new reference
+            if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or self.phase == _RELAX):
+                self.timer.abort()  # the old pulse no longer fits the new reference: let it relax
                 self._closed(now_us)
         elif ticks_diff(now_us, self.next_decision) >= 0:
             self.next_decision = ticks_add(now_us, self.period_us)
@@ -218,7 +223,7 @@ class InversePlus:
                 elif self.opts & RESIDUAL:
                     ready = self.phase == _REST or waited >= self.settle_est_us
                 else:
-                    ready = waited >= self.lut.settle_us
+                    ready = self.fresh or waited >= self.lut.settle_us
                 if ready:
                     self._fire(now_us, p_pa, self._aim(ref_pa, p_pa) - p_pa, False)
         return self.safety.limit(now_us, p_pa, self.timer.valve)

@@ -14,6 +14,8 @@ from shared.blob import parse
 
 class Lut:
     def __init__(self, data):
+        # data: bytes, or a bytearray for a table that inverse-plus may adapt in place
+        self.data = data
         self.header, self.infl, self.defl = parse(data)
         self.unit_us = self.header["time_unit_us"]
         self.settle_us = self.header["settle_ms"] * 1000

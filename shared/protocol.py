@@ -38,7 +38,7 @@ TOOLONG = "TOOLONG"  # the line is longer than MAX_LINE
 BINARY = "BINARY"  # the line holds bytes that are not printable ASCII
 
 VALVES = {"charge": CHARGE, "discharge": DISCHARGE}
-CONTROLLERS = ("inverse", "hysteresis", "off")
+CONTROLLERS = ("inverse", "inverse-plus", "hysteresis", "off")
 LUT_CHUNK = 64  # bytes of blob per DATA line (128 hex digits)
 
 

@@ -19,7 +19,7 @@ def to_pa(kpa):
 
 
 class Trace:
-    """Writes a trace: one JSON header line, then ``now_us p_pa ref_pa out`` per tick."""
+    """Writes a trace: one JSON header line, then ``now_us p_pa ref_pa out [supply_pa]`` per tick."""
 
     def __init__(self, path, controller, cfg, lut_blob=None):
         self.f = open(path, "w")
@@ -27,8 +27,9 @@ class Trace:
                   "lut_hex": lut_blob.hex() if lut_blob else None}
         self.f.write(json.dumps(header) + "\n")
 
-    def tick(self, now_us, p_pa, ref_pa, out):
-        self.f.write(f"{now_us} {p_pa} {ref_pa} {out}\n")
+    def tick(self, now_us, p_pa, ref_pa, out, supply_pa=None):
+        extra = "" if supply_pa is None else f" {supply_pa}"
+        self.f.write(f"{now_us} {p_pa} {ref_pa} {out}{extra}\n")
 
     def close(self):
         self.f.close()
@@ -56,7 +57,7 @@ def run(plant, controller, reference, duration_s, p0_kpa, dt_s=1e-3, trace=None)
             controller.supply_pa = to_pa(plant.sensed_supply_kpa)
         bits = controller.update(now, p_pa, ref_pa)
         if trace:
-            trace.tick(now, p_pa, ref_pa, bits)
+            trace.tick(now, p_pa, ref_pa, bits, controller.supply_pa if feed_supply else None)
         charge, discharge = bool(bits & CHARGE), bool(bits & DISCHARGE)
         sensed = plant.step(dt_s, charge, discharge)
         out["t"].append(t + dt_s)

@@ -14,15 +14,18 @@ from shared.lut import Lut
 def replay(path):
     f = open(path)
     header = json.loads(f.readline())
-    lut = Lut(unhexlify(header["lut_hex"])) if header["lut_hex"] else None
+    # a bytearray, as on a board: inverse-plus adapts its table in place
+    lut = Lut(bytearray(unhexlify(header["lut_hex"]))) if header["lut_hex"] else None
     ctl = make(header["controller"], header["config"], lut)
     n = bad = 0
     first = None
     for line in f:
         parts = line.split()
-        if len(parts) != 4:
+        if len(parts) not in (4, 5):
             continue
         now, p, ref, want = int(parts[0]), int(parts[1]), int(parts[2]), int(parts[3])
+        if len(parts) == 5:
+            ctl.supply_pa = int(parts[4])
         got = ctl.update(now, p, ref)
         n += 1
         if got != want:

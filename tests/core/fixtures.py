@@ -29,7 +29,7 @@ def synthetic_dz(np_, base):
 def synthetic_blob(settle_ms=SETTLE_MS):
     infl = (CHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 3), synthetic_dz(NP, 600))
     defl = (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 1), synthetic_dz(NP, 400))
-    return build([infl, defl], UNIT_US, settle_ms, "plant=synthetic\norifice_mm=0.9")
+    return build([infl, defl], UNIT_US, settle_ms, "plant=synthetic\norifice_mm=0.9\nsupply_kpa=100.0")
 
 
 def worst_case_blob():

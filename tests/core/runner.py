@@ -4,7 +4,7 @@
 
 import sys
 
-MODULES = ("test_lut", "test_pulse", "test_controllers", "test_alloc", "test_firmware", "test_reliability")
+MODULES = ("test_lut", "test_pulse", "test_controllers", "test_plus", "test_alloc", "test_firmware", "test_reliability")
 
 
 def run(modules=MODULES):

@@ -10,7 +10,7 @@ def test_header_round_trip():
     header, infl, defl = parse(synthetic_blob())
     assert header["version"] == (1, 0)
     assert header["time_unit_us"] == UNIT_US and header["settle_ms"] == 1500
-    assert meta_dict(header["meta"]) == {"plant": "synthetic", "orifice_mm": "0.9"}
+    assert meta_dict(header["meta"]) == {"plant": "synthetic", "orifice_mm": "0.9", "supply_kpa": "100.0"}
     assert (infl.p0_pa, infl.dp_pa, infl.np, infl.e0_pa, infl.de_pa, infl.ne) == (P0, DP, NP, E0, DE, NE)
     assert infl.valve == 1 and defl.valve == 2
     cells = synthetic_cells(NP, NE, 3)

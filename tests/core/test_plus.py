@@ -1,0 +1,246 @@
+# inverse-plus and its parts (adaptation, supply compensation), on every interpreter.
+
+from shared.adapt import NONMONO, OUTSIDE, Adapter
+from shared.blob import reseal
+from shared.compat import ticks_add
+from shared.controllers import config, make
+from shared.inverse_plus import ADAPT, ALL, ECONOMY, RESIDUAL, SUPPLY, TRACK
+from shared.lut import Lut
+from shared.supply import SCALE_ONE, isqrt, scale
+from shared.valves import CHARGE, DISCHARGE
+from tests.core.fixtures import DE, E0, NE, locked, synthetic_blob, synthetic_cells, synthetic_dz
+from shared.blob import build
+
+TICK = 1000
+
+
+class Plant:
+    # No relaxation: the pressure moves while a valve is open and holds when both are closed.
+    # strength 1.0 matches the synthetic table near 20 kPa; 0.7 is a drifted (weaker) system.
+    def __init__(self, p_pa, strength_pct=100):
+        self.p = p_pa
+        self.rate = 134 * strength_pct // 100  # Pa per ms open
+
+    def step(self, out):
+        if out == CHARGE:
+            self.p += self.rate
+        elif out == DISCHARGE:
+            self.p -= self.rate
+
+
+def run(ctl, plant, ref_of, ticks, start=0):
+    # Closed loop at 1 ms; ref_of(k) gives the reference at tick k.  Returns the outputs.
+    outs = []
+    now = start
+    for k in range(ticks):
+        out = ctl.update(now, plant.p, ref_of(k))
+        plant.step(out)
+        outs.append(out)
+        now = ticks_add(now, TICK)
+    return outs
+
+
+def plus(opts, blob=None, **cfg):
+    c = dict(cfg)
+    c["plus_opts"] = opts
+    return make("inverse-plus", config(c), Lut(bytearray(blob or synthetic_blob())))
+
+
+def row(lut, t, i):
+    return [t.cell(i, j) for j in range(t.ne)]
+
+
+def test_no_options_is_the_papers_controller():
+    # With every refinement off, inverse-plus drives the valves exactly like inverse.
+    refs = (20000, 28000, 28000, 24000, 35000, 35000, 36000, 12000)
+
+    def ref_of(k):
+        return refs[(k // 900) % len(refs)] + (k % 7) * (k // 5000)  # steps, then small wiggles
+
+    a = run(make("inverse", config(), Lut(synthetic_blob())), Plant(20000), ref_of, 9000)
+    b = run(plus(0), Plant(20000), ref_of, 9000)
+    assert a == b
+    assert a.count(CHARGE) > 0 and a.count(DISCHARGE) > 0
+
+
+def test_residual_learns_a_settle_time_shorter_than_the_calibrations():
+    ctl = plus(RESIDUAL)
+    lut = ctl.lut
+    plant = Plant(20000, 80)  # each pulse falls short, so a follow-up is due
+    run(ctl, plant, lambda k: 20000 if k < 10 else 28000 + 4000 * (k // 3000), 9000)
+    assert ctl.settle_est_us < lut.settle_us
+    # The follow-ups came before the calibration's wait would have allowed them.
+    assert ctl.pulses >= 5
+    assert 28000 + 8000 - plant.p < 2 * lut.resolution_pa(plant.p, 1)
+
+
+def test_track_does_not_wait_for_relaxation_on_a_ramp():
+    def ramp(k):
+        return 20000 + 20 * k  # 20 kPa/s
+
+    with_track = plus(TRACK)
+    without = plus(0)
+    run(with_track, Plant(20000), ramp, 1400)
+    run(without, Plant(20000), ramp, 1400)
+    assert with_track.pulses > 1 >= 0
+    assert without.pulses > with_track.pulses  # the paper's fires at every reference change
+    p = Plant(20000)
+    run(plus(TRACK | ECONOMY), p, ramp, 1400)
+    assert abs(ramp(1400) - p.p) < 6000  # it kept up with the ramp
+
+
+def test_economy_ignores_reference_creep_below_a_step():
+    def creep(k):
+        return 20000 + 30 * k  # never JUMP_PA in one tick
+
+    paper = plus(0)
+    eco = plus(ECONOMY)
+    run(paper, Plant(20000), creep, 300)
+    run(eco, Plant(20000), creep, 300)
+    assert eco.pulses <= 1 < paper.pulses
+
+
+def test_economy_does_not_undo_a_small_overshoot():
+    pulses = []
+    for opts in (RESIDUAL, ECONOMY | RESIDUAL):
+        ctl = plus(opts)
+        lut = ctl.lut
+        plant = Plant(20000, 110)  # every pulse overshoots by 10 %
+        run(ctl, plant, lambda k: 26000, 4000)
+        over = plant.p - 26000
+        pulses.append(ctl.pulses)
+    assert lut.resolution_pa(plant.p, -1) <= over < 2 * lut.resolution_pa(plant.p, -1)
+    assert pulses[1] == 1 < pulses[0]  # without economy discharges and charges chase it
+
+
+def test_supply_compensation_lengthens_charges_at_a_weak_supply():
+    assert [isqrt(n) for n in (0, 1, 3, 4, 99, 100, 1000000, (1 << 30) - 1)] == [0, 1, 1, 2, 9, 10, 1000, 32767]
+    for n in range(0, 5000, 7):
+        r = isqrt(n)
+        assert r * r <= n < (r + 1) * (r + 1)
+    assert scale(100000, 100000, 30000) == SCALE_ONE
+    s70 = scale(100000, 70000, 30000)
+    assert 256 < s70 <= 1024
+    assert scale(100000, 130000, 30000) < SCALE_ONE
+    on = {}
+    for supply in (100000, 70000):
+        ctl = plus(SUPPLY)
+        ctl.supply_pa = supply
+        run(ctl, Plant(20000), lambda k: 30000, 5)
+        on[supply] = ctl.timer.on_us
+    assert on[70000] > on[100000] == ctl.lut.on_time_us(20000, 10000)
+
+
+def adapted(strength_pct, ticks=30000):
+    ctl = plus(ADAPT | RESIDUAL)
+    plant = Plant(20000, strength_pct)
+    refs = (26000, 20000, 30000, 22000)
+    run(ctl, plant, lambda k: refs[(k // 3000) % 4], ticks)
+    return ctl
+
+
+def test_adaptation_learns_a_weaker_system():
+    ctl = adapted(70)
+    fresh = Lut(synthetic_blob())
+    assert ctl.adapter.updates >= 4
+    assert ctl.lut.on_time_us(20000, 6000) > fresh.on_time_us(20000, 6000)
+    assert ctl.lut.on_time_us(26000, -6000) > fresh.on_time_us(26000, -6000)
+    # The adapted table, resealed, is a valid blob that reads back with the same cells.
+    reseal(ctl.lut.data)
+    back = Lut(bytes(ctl.lut.data))
+    assert back.on_time_us(20000, 6000) == ctl.lut.on_time_us(20000, 6000)
+
+
+def test_adaptation_step_is_bounded():
+    lut = Lut(bytearray(synthetic_blob()))
+    before = [row(lut, lut.infl, i) for i in range(lut.infl.np)]
+    ad = Adapter(lut, 64)
+    assert ad.observe(CHARGE, 20000, 60000, 8000) == 0  # 60000 units: a wildly long pulse
+    for i in range(lut.infl.np):
+        for j, c in enumerate(row(lut, lut.infl, i)):
+            b = before[i][j]
+            assert b <= c <= b + (b * 32 + 255) // 256  # at most +12.5 %, and never down
+    assert row(lut, lut.infl, 0) == before[0]  # rows away from 20 kPa untouched
+
+
+def test_adaptation_keeps_rows_monotone_under_random_observations():
+    from tests.core.fixtures import Lcg
+
+    rng = Lcg(5)
+    lut = Lut(bytearray(synthetic_blob()))
+    ad = Adapter(lut, 128)
+    for _ in range(300):
+        valve = CHARGE if rng.below(2) else DISCHARGE
+        dp = E0 + 1 + rng.below(DE * (NE - 2))
+        ad.observe(valve, rng.below(60000), 1 + rng.below(6000), dp if valve == CHARGE else -dp)
+    assert ad.updates > 100
+    for t in (lut.infl, lut.defl):
+        for i in range(t.np):
+            r = row(lut, t, i)
+            assert all(r[j] <= r[j + 1] for j in range(len(r) - 1))
+
+
+def test_adaptation_refuses_a_non_monotone_result_and_outside_changes():
+    cells = synthetic_cells(12, NE, 3)
+    cells[4 * NE + 9] = cells[4 * NE + 8] - 5  # a dip next to where the observation lands
+    tables = [(CHARGE, 0, 5000, E0, DE, 5000, cells, synthetic_dz(12, 600)),
+              (DISCHARGE, 0, 5000, E0, DE, 5000, synthetic_cells(12, NE, 1), synthetic_dz(12, 400))]
+    data = bytearray(build(tables, 100, 1500, "supply_kpa=100.0"))
+    snapshot = bytes(data)
+    lut = Lut(data)
+    ad = Adapter(lut, 64)
+    assert ad.observe(CHARGE, 20000, 900, 8500) == NONMONO  # the dip would stay
+    assert bytes(data) == snapshot and ad.refused == 1 and ad.updates == 0
+    assert ad.observe(CHARGE, 20000, 500, E0) == OUTSIDE
+    assert ad.observe(CHARGE, 20000, 500, E0 + DE * NE) == OUTSIDE
+    assert ad.observe(DISCHARGE, 20000, 500, 4000) == OUTSIDE  # a discharge that raised it
+    assert ad.observe(CHARGE, 20000, 0, 8000) == OUTSIDE
+    assert bytes(data) == snapshot
+
+
+def one_pulse(glitch=None, reset=False):
+    # At rest for 0.3 s, then one 6 kPa charge and 1.3 s to settle (no follow-up: ADAPT alone
+    # waits the calibration's 1.5 s).  glitch: a reading forced at 0.4 s; reset: a fault at 0.32 s.
+    ctl = plus(ADAPT, max_pa=60000)
+    plant = Plant(20000, 70)
+    now = 0
+    for k in range(1600):
+        p = glitch if k == 400 and glitch is not None else plant.p
+        if reset and k == 320:
+            ctl.reset()
+        plant.step(ctl.update(now, p, 20000 if k < 300 else 26000))
+        now = ticks_add(now, TICK)
+    return ctl
+
+
+def test_a_fault_or_refused_reading_discards_the_observation():
+    assert one_pulse().adapter.updates == 1  # the control: a clean pulse is learned from
+    assert one_pulse(reset=True).adapter.updates == 0  # a channel resets it when a fault latches
+    assert one_pulse(glitch=99000).adapter.updates == 0  # a reading beyond the safety limits
+    assert one_pulse(glitch=-9000).adapter.updates == 0
+
+
+def test_inverse_plus_allocates_nothing_even_while_adapting():
+    ctl = plus(ALL)
+    ctl.supply_pa = 90000
+    plant = Plant(20000, 70)
+    refs = (26000, 20000, 30000, 22000)
+
+    def ref_of(k):
+        return refs[(k // 3000) % 4] + (k % 3000) * (k // 12000)  # steps, then ramps
+
+    outs = [0] * 1  # warm up outside the lock
+
+    def loop():
+        now = ticks_add(0, -4000000)
+        n = 0
+        for k in range(24000):
+            out = ctl.update(now, plant.p, ref_of(k))
+            plant.step(out)
+            n += out
+            now = ticks_add(now, TICK)
+        return n
+
+    ctl.update(0, plant.p, 20000)
+    assert locked(loop) > 0 and outs
+    assert ctl.adapter.updates > 0

@@ -59,8 +59,10 @@ def test_replay_wasm_port(trace_file):
 
 def test_replay_catches_a_changed_output(trace_file, tmp_path):
     lines = trace_file.read_text().splitlines()
-    k = next(i for i, line in enumerate(lines[1:], 1) if line.endswith(" 1"))
-    lines[k] = lines[k][:-1] + "0"
+    k = next(i for i, line in enumerate(lines[1:], 1) if line.split()[3] == "1")
+    parts = lines[k].split()
+    parts[3] = "0"  # the recorded output (a supply column may follow)
+    lines[k] = " ".join(parts)
     bad = tmp_path / "bad.trace"
     bad.write_text("\n".join(lines) + "\n")
     r = replay(bad, "cpython")

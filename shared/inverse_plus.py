@@ -114,7 +114,7 @@ class InversePlus:
         if quiet:
             took = ticks_diff(now_us, self.ended_at)
             self.settle_est_us += (took - self.settle_est_us) >> 2
-        if self.clean and (quiet or self.calm) and self.adapter is not None:
+        if self.clean and quiet and self.adapter is not None:
             self.adapter.observe(self.pulse_valve, self.p0_pa, self.on_units, self.mean_pa - self.p0_pa)
         self.clean = False
 
@@ -204,8 +204,11 @@ class InversePlus:
             was = self.timer.state == PULSE
             if was:
                 self.clean = False  # cut short: no observation
-            if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or self.phase == _RELAX):
-                self.timer.abort()  # the old pulse no longer fits the new reference: let it relax
+            # The old pulse no longer fits the new reference: let it relax (the paper's controller
+            # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
+            relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
+            if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or relaxing):
+                self.timer.abort()
                 self._closed(now_us)
         elif ticks_diff(now_us, self.next_decision) >= 0:
             self.next_decision = ticks_add(now_us, self.period_us)

@@ -102,8 +102,9 @@ def core_section():
     ]
     mpv = (lambda k: mp[k]) if mp else (lambda k: "n/a")
     lines.append(f"| `Lut.on_time_us` | {cp['lookup']} | {mpv('lookup')} | |")
-    for name in ("hysteresis", "inverse"):
+    for name in ("hysteresis", "inverse", "inverse-plus"):
         lines.append(f"| `{name}.update` (tick) | {cp[name]} | {mpv(name)} | <= 10 us (unix port) |")
+    lines.append(f"| `Adapter.observe` (once per settled pulse) | {cp['adapt_observe']} | {mpv('adapt_observe')} | |")
     lines.append(f"| `off.update` (tick, baseline) | {cp['loop_overhead']} | {mpv('loop_overhead')} | |")
     lines += [
         "",
@@ -123,7 +124,7 @@ def closed_loop_section():
     calibrated_lut(0.9, None, None)
     lines = ["## Closed loop (sim.evaluate), 0.9 mm, 1 ms plant tick", "",
              "| controller | signal | simulated s per wall s | goal |", "|---|---|---|---|"]
-    for c in ("hysteresis", "inverse", "pid-pwm"):
+    for c in ("hysteresis", "inverse", "inverse-plus", "pid-pwm"):
         times = []
         for _ in range(3):
             t = time.perf_counter()
@@ -188,6 +189,17 @@ def firmware_section():
             f"| pulse timing error (actual - requested) for 20, 37, 100, 250 ms | {v['pulse_error_us']} us |", ""]
 
 
+def plus_section():
+    """inverse-plus against the paper's controllers, ablation and drift (also results/PLUS.md)."""
+    from sim import plus_report
+
+    body = plus_report.report(plus_report.run_all(lambda m: None))
+    Path(ROOT / "results").mkdir(exist_ok=True)
+    Path(ROOT / "results/PLUS.md").write_text("\n".join(body))
+    return [line.replace("# inverse-plus (issue #7)", "## inverse-plus (issue #7; python -m sim.plus_report)")
+            .replace("\n## ", "\n### ") if line.startswith("#") else line for line in body]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="BENCHMARKS.md")
@@ -217,6 +229,7 @@ def main():
     print("\n".join(lines[-8:]), flush=True)
     if not args.quick:
         lines += plans_section()
+    lines += plus_section()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 

@@ -4,6 +4,7 @@
 
 import sys
 
+from shared.adapt import Adapter
 from shared.blob import build
 from shared.compat import ticks_add
 from shared.controllers import config, make
@@ -69,6 +70,12 @@ def timed(fn, calls):
     return median(runs)
 
 
+def observations(ad, n):
+    # One table update per call (a settled pulse); alternating lengthen / shorten, mid-table.
+    for k in range(n):
+        ad.observe(1, 20000 + 37 * k, 300 + (k & 1) * 200, 9000)
+
+
 def main():
     blob = paper_grid_blob()
     lut = Lut(blob)
@@ -81,9 +88,11 @@ def main():
         es.append(x % 100000 - 50000)
     print("lookup %.3f" % timed(lambda: lookups(lut, ps, es), len(ps)))
     n = 20000
-    for name in ("hysteresis", "inverse"):
-        ctl = make(name, config({"band_infl_pa": 1380, "band_defl_pa": 620}), lut)
+    for name in ("hysteresis", "inverse", "inverse-plus"):
+        ctl = make(name, config({"band_infl_pa": 1380, "band_defl_pa": 620}), Lut(bytearray(blob)))
         print("%s %.3f" % (name, timed(lambda: ticks(ctl, n), n)))
+    ad = Adapter(Lut(bytearray(blob)))
+    print("adapt_observe %.3f" % timed(lambda: observations(ad, 200), 200))
     print("loop_overhead %.3f" % timed(lambda: ticks(make("off", config()), n), n))
     print("blob_bytes_per_valve %d" % (len(blob) // 2))
     print("interpreter %s" % sys.implementation.name)

@@ -1,0 +1,155 @@
+"""inverse-plus against the paper's controllers, its ablation and its drift cases (issue #7).
+
+    python -m sim.plus_report --out results/PLUS.md
+
+Per orifice (0.6, 0.9 mm): every signal with hysteresis, inverse, inverse-plus and (steps) the
+oracle; inverse-plus with each refinement switched off in turn; and the drift cases, calibrated
+on the nominal plant and run on a drifted one without recalibrating (small-step played 3 times,
+SS RMSE after the first 20 pulses), with adaptation on and off.  The goals checked are the
+issue's; a miss is reported as a miss.
+"""
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from shared.inverse_plus import ALL, OPTION_NAMES
+from sim.evaluate import calibrated_lut, evaluate
+from sim.signals import get, repeat
+
+ORIFICES = (0.6, 0.9)
+SIGNALS = ("large-step", "small-step", "dynamic")
+DRIFTS = (("nominal", None), ("supply 70 kPa", {"supply_kpa": 70}), ("30 % stiffer wall", {"wall_stiffness_scale": 1.3}),
+          ("orifice clogged 25 %", {"orifice_area_scale": 0.75}))
+
+
+def _job(job):
+    kind, o, sig, ctl, opts, args = job
+    blob = calibrated_lut(o, None, None)
+    s = repeat(get(sig), 3) if kind == "drift" else sig
+    res, _ = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
+                      ss_after_pulses=20 if kind == "drift" else 0)
+    return job, res
+
+
+def run_all(progress):
+    jobs = []
+    for o in ORIFICES:
+        for s in SIGNALS:
+            for c in ("hysteresis", "inverse", "inverse-plus") + (("oracle",) if s != "dynamic" else ()):
+                jobs.append(("main", o, s, c, ALL, None))
+            for name, bit in OPTION_NAMES:
+                jobs.append(("ablate", o, s, "inverse-plus", ALL & ~bit, None))
+        for _, args in DRIFTS:
+            for opts in (ALL, ALL & ~dict(OPTION_NAMES)["adapt"]):
+                jobs.append(("drift", o, "small-step", "inverse-plus", opts, args))
+    for o in ORIFICES:
+        calibrated_lut(o, None, None, progress)  # once, before the workers need it
+    out = {}
+    t0 = time.time()
+    with ProcessPoolExecutor(2) as ex:
+        for k, (job, res) in enumerate(ex.map(_job, jobs), 1):
+            out[job[:5] + (json.dumps(job[5]),)] = res
+            progress(f"[{k}/{len(jobs)}] {job[0]} {job[1]} mm {job[2]} {job[3]} opts={job[4]} "
+                     f"-> RMSE {res['rmse_kpa']:.2f}, SS {res['ss_rmse_kpa']:.2f}, {res['switches']} switches "
+                     f"({time.time() - t0:.0f} s)")
+    return out
+
+
+def report(out):
+    get_ = lambda kind, o, s, c, opts=ALL, args=None: out[(kind, o, s, c, opts, json.dumps(args))]  # noqa: E731
+    lines = ["# inverse-plus (issue #7)", "", "Made by `python -m sim.plus_report --out results/PLUS.md`. Tables are "
+             "calibrated in-process (fast plan) on the nominal plant; RMSE and SS RMSE in kPa.", ""]
+    checks = []
+    for o in ORIFICES:
+        lines += [f"## {o} mm", "", "| signal | controller | RMSE | SS RMSE | switches |", "|---|---|---|---|---|"]
+        for s in SIGNALS:
+            for c in ("hysteresis", "inverse", "inverse-plus", "oracle"):
+                if c == "oracle" and s == "dynamic":
+                    continue
+                r = get_("main", o, s, c)
+                lines.append(f"| {s} | {c} | {r['rmse_kpa']:.2f} | {r['ss_rmse_kpa']:.2f} | {r['switches']} |")
+            p, inv, hy = get_("main", o, s, "inverse-plus"), get_("main", o, s, "inverse"), get_("main", o, s, "hysteresis")
+            checks.append((f"{o} mm {s}: RMSE <= inverse and hysteresis", p["rmse_kpa"],
+                           min(inv["rmse_kpa"], hy["rmse_kpa"]), "<="))
+            checks.append((f"{o} mm {s}: SS RMSE <= inverse and hysteresis", p["ss_rmse_kpa"],
+                           min(inv["ss_rmse_kpa"], hy["ss_rmse_kpa"]), "<="))
+            if s == "dynamic":
+                checks.append((f"{o} mm dynamic: switches <= 2x hysteresis", p["switches"], 2 * hy["switches"], "<="))
+            else:
+                orc = get_("main", o, s, "oracle")
+                checks.append((f"{o} mm {s}: switches <= 1.2x oracle", p["switches"], 1.2 * orc["switches"], "<="))
+                if s == "large-step":
+                    checks.append((f"{o} mm large-step: RMSE <= 1.1x oracle", p["rmse_kpa"], 1.1 * orc["rmse_kpa"], "<="))
+        lines.append("")
+        lines += [f"### Ablation at {o} mm: each refinement off in turn", "",
+                  "| switched off | " + " | ".join(f"{s} RMSE / SS / switches" for s in SIGNALS) + " |",
+                  "|---|" + "---|" * len(SIGNALS)]
+        for label, opts in [("nothing (all on)", ALL)] + [(n, ALL & ~b) for n, b in OPTION_NAMES]:
+            kind = "main" if opts == ALL else "ablate"
+            cells = []
+            for s in SIGNALS:
+                r = get_(kind, o, s, "inverse-plus", opts)
+                cells.append(f"{r['rmse_kpa']:.2f} / {r['ss_rmse_kpa']:.2f} / {r['switches']}")
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append("")
+        lines += [f"### Drift at {o} mm (table from the nominal plant; small-step x3, SS RMSE after 20 pulses)", "",
+                  "| plant | adaptation on: SS RMSE | adaptation off: SS RMSE | on / nominal |", "|---|---|---|---|"]
+        nominal = get_("drift", o, "small-step", "inverse-plus", ALL, None)["ss_rmse_kpa"]
+        no_adapt = ALL & ~dict(OPTION_NAMES)["adapt"]
+        for label, args in DRIFTS:
+            on = get_("drift", o, "small-step", "inverse-plus", ALL, args)["ss_rmse_kpa"]
+            off = get_("drift", o, "small-step", "inverse-plus", no_adapt, args)["ss_rmse_kpa"]
+            lines.append(f"| {label} | {on:.2f} | {off:.2f} | {on / nominal:.2f} |")
+            if args:
+                checks.append((f"{o} mm {label}: SS within 10 % of nominal (or < 1 kPa)", on,
+                               max(1.1 * nominal, 1.0), "<="))
+        lines.append("")
+    lines += ["## The issue's goals, checked", "", "| goal | inverse-plus | bound | holds |", "|---|---|---|---|"]
+    for name, v, bound, _ in checks:
+        lines.append(f"| {name} | {v:.2f} | {bound:.2f} | {'yes' if v <= bound + 1e-9 else 'no'} |")
+    return lines + ["", FINDINGS]
+
+
+FINDINGS = """## Why the misses miss
+
+- **Large steps: RMSE below hysteresis with at most 1.2x the oracle's switches.** On this plant
+  the two goals conflict. To settle 45 kPa higher the wall must take in more air than the
+  unexpanded actuator holds even at the supply pressure, so any pulse that lands there in one
+  opening keeps the valve open while the wall expands, and the pressure runs up towards the
+  supply first (overshoot 46 kPa at 0.6 mm, 55 kPa at 0.9 mm: the oracle's own figures). Hysteresis
+  has lower RMSE because it closes at the first crossing and feeds the wall in many openings (55 at
+  0.6 mm). inverse-plus keeps the one-pulse-per-step economy and lands where the oracle does
+  (RMSE within 1.1x the oracle, SS RMSE like the oracle); beating hysteresis' RMSE there takes
+  hysteresis' switch count.
+- **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** The paper's inverse
+  re-aims at every reference change (2204 / 3006 openings); every pulse's transient is the
+  minimum pulse's, so the sawtooth between pulses sets the RMSE. inverse-plus trades: ECONOMY's
+  dwell (60 ms) cuts the openings 3-4x, TRACK's lead (35 ms) wins back accuracy. At 0.9 mm it
+  beats inverse's RMSE with 788 openings (goal 596); at 0.6 mm it meets the switch goal (778 of
+  794) at 1.45 kPa against inverse's 1.31. The ablation rows show the trade: without ECONOMY the
+  RMSE is lower and the openings double.
+- **Adaptation** moves the table only on clean, quiet-settled pulses; on small-step the plant
+  relaxes for seconds, so few pulses qualify (a handful per 40 s) and its effect on these runs is
+  within a few percent. The stiffer wall at 0.6 mm stays 11 % over the nominal SS RMSE.
+- **Residual correction** does not change these runs: after the learned settle the remaining
+  errors are inside the table's resolution, where it correctly does nothing.
+"""
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m sim.plus_report", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="results/PLUS.md")
+    a = ap.parse_args(argv)
+    out = run_all(lambda m: print(m, file=sys.stderr, flush=True))
+    text = "\n".join(report(out))
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -196,8 +196,7 @@ def plus_section():
     body = plus_report.report(plus_report.run_all(lambda m: None))
     Path(ROOT / "results").mkdir(exist_ok=True)
     Path(ROOT / "results/PLUS.md").write_text("\n".join(body))
-    return [line.replace("# inverse-plus (issue #7)", "## inverse-plus (issue #7; python -m sim.plus_report)")
-            .replace("\n## ", "\n### ") if line.startswith("#") else line for line in body]
+    return ["#" + line if line.startswith("#") else line for line in body]
 
 
 def main():

@@ -263,3 +263,20 @@ def test_timer_guard_closes_a_valve_when_the_loop_stalls():
     timers[0](None)
     assert world.pins[2] == 0 and world.pins[3] == 0
     assert "stall" in board.channels[0].fault_text()
+
+
+def test_inverse_plus_adapts_and_the_board_saves_the_table_atomically():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ok, _, _ = reply(ask(board, world, serial, "CTRL 0 inverse-plus"))
+    assert ok
+    for k in range(14):  # steps up and down; the fake tank is 3x faster than the table thinks
+        ask(board, world, serial, "SET 0 %d" % (26000 if k % 2 else 20000))
+        run_ms(board, world, 700)
+    ch = board.channels[0]
+    assert ch.ctl.adapter.updates >= 8
+    before = board.store.load("lut0.bin", Lut)[0]
+    board._persist()
+    saved, lut, why = board.store.load("lut0.bin", Lut)
+    assert why is None and saved != before  # a valid blob (CRC resealed), and the adapted one
+    assert lut.on_time_us(20000, 6000) == ch.lut.on_time_us(20000, 6000) < Lut(before).on_time_us(20000, 6000)
+    assert ch.adapted_blob(8) is None  # nothing new since

@@ -6,7 +6,7 @@
 import sys
 
 from firmware import config as C
-from firmware.channel import F_LEAK, F_OVER, F_STALL, F_STUCK, Channel
+from firmware.channel import F_LEAK, F_OVER, F_STALL, F_STUCK, F_SUPPLY, Channel
 from firmware.hal import AnalogReference, AnalogSSC, Buttons, I2cSSC, SerialReference, Valve
 from firmware.sequence import Sequence
 from firmware.server import Server
@@ -17,6 +17,7 @@ from shared.lut import Lut
 
 CONFIG = "config.json"
 STALL_US = 100000  # the loop must tick at least this often
+RUNNING = "running"  # present while the firmware runs: found at boot, the last run was cut short
 PERSIST_UPDATES = 8  # an adapted table is saved after this many updates ...
 PERSIST_US = 60000000  # ... and at most once a minute (flash wears)
 
@@ -83,6 +84,7 @@ class Board:
         self.wdt = None
         self.last_step = self.clock.ticks_us()  # the timer guard watches it
         self.persisted_at = self.last_step
+        self.supply_up = False  # the receiver has reached supply_min since boot
         try:
             self._boot()
         except C.ConfigError as e:
@@ -94,6 +96,7 @@ class Board:
         self.server.supply = self.supply
         for p in self.problems:
             self.serial.write("# boot: " + p)
+        self.server.boot = self._mark_running()
         self.tick_us = self.cfg["tick_us"] if self.channels else 1000
 
     def _boot(self):
@@ -133,6 +136,20 @@ class Board:
             # The timer guard: even if the loop stalls, no valve outlives its maximum on-time.
             self.guard = m.Timer(-1)
             self.guard.init(period=10, mode=m.Timer.PERIODIC, callback=self._guard)
+
+    def _mark_running(self):
+        # A marker left from the last run means it ended without a clean stop (a power loss,
+        # a crash, a watchdog reset): the valves were unpowered, so closed, meanwhile.  Reported
+        # at boot and by STATUS until CLEAR; the channels run as usual (a gripper has no PC).
+        try:
+            unclean = self.store.exists(RUNNING)
+            self.store.touch(RUNNING)
+        except OSError:
+            return "unknown"
+        if unclean:
+            self.serial.write("# boot: the last run ended without a clean stop (power loss?); valves were closed")
+            return "unclean"
+        return "clean"
 
     def _sensor(self, profile, s, buses):
         if s["type"] == "analog":
@@ -178,7 +195,15 @@ class Board:
         # One loop iteration: tick every channel, then serve the serial line.
         self.last_step = now_us
         faults = 0
-        supply = self.supply.read() if self.supply is not None else 0
+        supply = 0
+        if self.supply is not None:
+            supply = self.supply.read()
+            low = supply < self.cfg["supply_min_pa"]
+            self.supply_up = self.supply_up or not low  # a receiver still filling after boot is no loss
+            if self.supply.fault or (low and self.supply_up):
+                for ch in self.channels:
+                    ch.faults |= F_SUPPLY  # no air to charge with, or no trustworthy reading of it
+                supply = 0
         for ch in self.channels:
             ch.tick(now_us, ch.reference.read(now_us), supply)
             faults |= ch.faults
@@ -210,6 +235,7 @@ class Board:
     def close_all(self):
         for ch in self.channels:
             ch.stop()
+        self.store.remove(RUNNING)
         if self.pump is not None:
             self.pump.set(0)
 

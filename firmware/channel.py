@@ -3,8 +3,8 @@
 #   mode PULSE       one raw timed pulse (PULSE command)
 #   mode EXPERIMENT  the calibration experiment (EXP command)
 # Faults latch until cleared.  Over pressure vents until below the limit, then closes; a stuck
-# reading or a leak-in vents (a charge valve stuck open cannot be closed off); a sensor fault
-# closes both valves (its reading cannot be trusted).  tick() allocates nothing.
+# reading or a leak-in vents (a charge valve stuck open cannot be closed off); a sensor fault, a
+# frozen reading, a stall, a leak out or a lost supply close both valves.  tick() allocates nothing.
 
 from shared.compat import const, ticks_diff
 from shared.blob import reseal
@@ -24,8 +24,13 @@ F_STUCK = const(4)  # the reading did not move while a valve was open
 F_NOLUT = const(8)  # the controller needs a table that is missing or invalid
 F_LEAK = const(16)  # the pressure rose with both valves closed (charge valve stuck open?)
 F_STALL = const(32)  # the loop stopped ticking (the timer guard saw it)
+F_FROZEN = const(64)  # the reading stopped changing at all (a live sensor always shows noise)
+F_DRAIN = const(128)  # the pressure fell with both valves closed: a leak to atmosphere
+F_SUPPLY = const(256)  # the receiver sensor reads under supply_min (set by the board)
 FAULT_NAMES = (("over", F_OVER), ("sensor", F_SENSOR), ("stuck", F_STUCK), ("nolut", F_NOLUT), ("leak", F_LEAK),
-               ("stall", F_STALL))
+               ("stall", F_STALL), ("frozen", F_FROZEN), ("drain", F_DRAIN), ("supply", F_SUPPLY))
+_CLOSE = const(2 | 32 | 64 | 128 | 256)  # F_SENSOR F_STALL F_FROZEN F_DRAIN F_SUPPLY: hold, both closed
+_VENT = const(4 | 16)  # F_STUCK F_LEAK: a valve stuck open or a leak-in cannot be closed off
 
 _STUCK_US = const(300000)  # a working valve open this long must move the reading ...
 _STUCK_PA = const(150)  # ... by this much
@@ -33,7 +38,10 @@ _STUCK_MIN_PA = const(5000)  # a discharge valve only works above this
 _LEAK_QUIET_US = const(2000000)  # closed this long, relaxation is over, and then ...
 _LEAK_WINDOW_US = const(500000)  # ... a rise of _LEAK_PA within this window is a leak-in
 _LEAK_PA = const(2000)
-
+_DRAIN_PA = const(1000)  # ... and a fall this large within the window is a leak out (relaxation
+#                          2 s after a pulse moves at most 0.6 kPa per 0.5 s on the paper's rig)
+_FROZEN_OPEN = const(30)  # identical readings in a row while a valve works ...
+_FROZEN_CLOSED = const(1500)  # ... or with both closed, mean the sensor froze
 
 class Channel:
     def __init__(self, index, charge, discharge, sensor, cfg, lut=None, lut_error=None):
@@ -59,6 +67,8 @@ class Channel:
         self.closed_since = 0  # measured over windows starting at window_at from window_pa
         self.window_at = 0
         self.window_pa = 0
+        self.same = 0  # readings in a row identical to last_p
+        self.last_p = -1
         self.exp_done = False  # an experiment finished and its reply is owed
         self.set_controller(cfg.get("controller", "off"))
 
@@ -102,6 +112,7 @@ class Channel:
     def clear(self):
         self.faults &= F_NOLUT if self.lut is None else 0  # no table is no fault one can clear
         self.moved_pa = self.p_pa
+        self.same = 0
 
     def fault_text(self):
         names = [n for n, bit in FAULT_NAMES if self.faults & bit]
@@ -140,6 +151,14 @@ class Channel:
         # closed for long enough that relaxation is over (a leak-in, a charge valve stuck open).
         if self.sensor.fault:
             self.faults |= F_SENSOR
+        if p == self.last_p:
+            self.same += 1
+        else:
+            self.same = 0
+            self.last_p = p
+        working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.cfg["max_pa"] // 2)
+        if self.same >= (_FROZEN_OPEN if working else _FROZEN_CLOSED):
+            self.faults |= F_FROZEN
         if self.out == CLOSED:
             if self.was_open:
                 self.was_open = False
@@ -147,8 +166,11 @@ class Channel:
                 self.window_at = now_us
                 self.window_pa = p
             if ticks_diff(now_us, self.window_at) >= _LEAK_WINDOW_US:
-                if ticks_diff(now_us, self.closed_since) >= _LEAK_QUIET_US and p - self.window_pa > _LEAK_PA:
-                    self.faults |= F_LEAK
+                if ticks_diff(self.window_at, self.closed_since) >= _LEAK_QUIET_US:  # the window began quiet
+                    if p - self.window_pa > _LEAK_PA:
+                        self.faults |= F_LEAK
+                    elif self.window_pa - p > _DRAIN_PA:
+                        self.faults |= F_DRAIN
                 self.window_at = now_us
                 self.window_pa = p
             self.moved_at = now_us
@@ -156,7 +178,6 @@ class Channel:
             return
         self.was_open = True
         d = p - self.moved_pa
-        working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.cfg["max_pa"] // 2)
         if d > _STUCK_PA or d < -_STUCK_PA or not working:
             self.moved_at = now_us
             self.moved_pa = p
@@ -172,14 +193,14 @@ class Channel:
         self._watch(now_us, p)
         if p > self.cfg["max_pa"] and not self.faults & F_SENSOR:
             self.faults |= F_OVER
-        if self.faults & (F_OVER | F_SENSOR | F_STUCK | F_LEAK | F_STALL):
+        if self.faults & (F_OVER | _CLOSE | _VENT):
             if self.mode == CONTROL:
                 self.ctl.reset()  # a pulse under a fault is no observation to learn from
             self.timer.abort()
             self.experiment.abort()
-            if self.faults & (F_SENSOR | F_STALL):
-                bits = CLOSED  # the reading, or the loop, cannot be trusted: hold what is there
-            elif self.faults & (F_STUCK | F_LEAK):
+            if self.faults & _CLOSE:
+                bits = CLOSED  # the reading, the loop or the air cannot be trusted: hold what is there
+            elif self.faults & _VENT:
                 bits = DISCHARGE  # a valve stuck open or a leak-in cannot be closed off: vent
             else:
                 bits = DISCHARGE if p > self.cfg["max_pa"] else CLOSED  # over pressure: vent to the limit

@@ -116,6 +116,7 @@ def check(doc, boards):
         "max_pa": int(_num(limits, "max_kpa", "limits", 1, 200) * 1000),
         "min_pa": int(_num(limits, "min_kpa", "limits", -50, 50, -5, False) * 1000),
         "max_on_us": int(_num(limits, "max_on_ms", "limits", 1, 60000) * 1000),
+        "supply_min_pa": int(_num(limits, "supply_min_kpa", "limits", 0, 200, 20, False) * 1000),
     }
     bands = _get(doc, "hysteresis_kpa", "config", list, [14.42, 6.56], False)
     if len(bands) != 2 or not all(isinstance(b, (int, float)) and b > 0 for b in bands):

@@ -29,6 +29,7 @@ class Server:
         self.upload = None  # (channel, bytearray, crc) during a LUT upload
         self.problems = []  # boot problems (config, tables), reported by STATUS
         self.supply = None  # the receiver sensor, when the board has one
+        self.boot = "clean"  # "unclean": the last run ended without a clean stop (latched until CLEAR)
         self.now = 0
 
     # -- input -----------------------------------------------------------------------------
@@ -136,7 +137,7 @@ class Server:
         return P.ok("stream", (("hz", hz),))
 
     def cmd_status(self, args):
-        pairs = [("channels", len(self.channels)), ("problems", len(self.problems))]
+        pairs = [("channels", len(self.channels)), ("problems", len(self.problems)), ("boot", self.boot)]
         if self.supply is not None:
             pairs.append(("supply_pa", self.supply.read()))
         for k, text in enumerate(self.problems):
@@ -151,6 +152,8 @@ class Server:
         chans = [self._channel(args[0])] if args else self.channels
         for c in chans:
             c.clear()
+        if not args:
+            self.boot = "clean"
         return P.ok("clear", (("faults", ",".join(c.fault_text() for c in chans)),))
 
     def cmd_stop(self, args):

@@ -36,6 +36,16 @@ class Store:
     def path(self, name):
         return self.root + "/" + name if self.root else name
 
+    def exists(self, name):
+        return _exists(self.path(name))
+
+    def remove(self, name):
+        _remove(self.path(name))
+
+    def touch(self, name):
+        f = open(self.path(name), "w")
+        f.close()
+
     def write(self, name, data, check=None):
         # check(data) must accept what was written (it raises otherwise).
         final = self.path(name)

@@ -77,7 +77,8 @@ class InversePlus:
         self.slope = 0  # Pa/s
         self.n = 0  # settle detection block: samples, sum, and the previous block's sum
         self.sum = 0
-        self.prev_sum = -1
+        self.prev_sum = 0
+        self.has_prev = False  # a block to compare with (not the first since the watch began)
         self.block_at = 0
         self.mean_pa = 0  # mean of the last full block
         self.calm = False
@@ -98,7 +99,8 @@ class InversePlus:
         d = self.sum - self.prev_sum
         if d < 0:
             d = -d
-        first = self.prev_sum < 0
+        first = not self.has_prev
+        self.has_prev = True
         self.prev_sum = self.sum
         self.mean_pa = self.sum // _BLOCK
         self.n = 0
@@ -153,7 +155,7 @@ class InversePlus:
         self.ended_at = now_us
         self.n = 0
         self.sum = 0
-        self.prev_sum = -1
+        self.has_prev = False
         self.calm = False
         self.quiet_run = 0
 

@@ -10,7 +10,7 @@ from firmware.store import Store
 
 class World:
     # What the fake pins and ADC see: a rigid tank that the valve pins fill and vent.
-    def __init__(self, p_pa=0, charge_pin=2, discharge_pin=3, rate_pa_per_ms=400):
+    def __init__(self, p_pa=0, charge_pin=2, discharge_pin=3, rate_pa_per_ms=400, noise=True):
         self.pins = {}
         self.p = p_pa
         self.charge_pin = charge_pin
@@ -20,12 +20,19 @@ class World:
         self.leak = 0  # Pa per ms flowing in regardless of the valves
         self.t = 0
         self.opened = 0  # valve openings seen (0 -> 1 edges)
+        self.noise = noise  # +-1 count of dither, as a live sensor shows (a frozen one does not)
+        self.supply_pin = None  # the GPIO whose ADC reads the receiver, at supply_pa
+        self.supply_pa = 100000
 
     def counts(self):
         if self.forced is not None:
             return self.forced
         c = 6553 + (self.p * 507) // 1000  # 52428 counts per 103421 Pa, kept a small int
+        c += self.dither()
         return max(0, min(65535, c))
+
+    def dither(self):
+        return (self.t // 1000) % 3 - 1 if self.noise else 0
 
     def advance_ms(self):
         if self.pins.get(self.charge_pin):
@@ -62,6 +69,8 @@ def make_machine(world):
             self.n = pin.n
 
         def read_u16(self):
+            if self.n == world.supply_pin:
+                return 6553 + (world.supply_pa * 507) // 1000 + world.dither()
             return world.counts()
 
     class I2C:
@@ -70,7 +79,7 @@ def make_machine(world):
             self.bus = bus
 
         def readfrom_into(self, address, buf):
-            c = 1638 + (world.p * 1267) // 10000  # 13107 counts per 103421 Pa, kept a small int
+            c = 1638 + (world.p * 1267) // 10000 + world.dither()  # 13107 counts per 103421 Pa
             buf[0] = (c >> 8) & 0x3F
             buf[1] = c & 0xFF
 

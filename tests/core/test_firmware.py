@@ -4,7 +4,7 @@ from binascii import crc32, hexlify
 
 from shared.lut import Lut
 from shared.protocol import parse_reply
-from tests.core.fakes import CONFIG, ask, boot, run_ms
+from tests.core.fakes import CONFIG, World, ask, boot, run_ms
 from tests.core.fixtures import Lcg, locked, synthetic_blob
 
 
@@ -172,7 +172,7 @@ def test_channel_tick_allocates_nothing():
 def test_analog_reference_source():
     cfg = CONFIG.replace('"reference": {"source": "serial", "initial_kpa": 0}',
                          '"reference": {"source": "analog", "adc": 1, "max_kpa": 60}')
-    board, world, serial = boot(cfg, synthetic_blob())
+    board, world, serial = boot(cfg, synthetic_blob(), World(noise=False))
     ask(board, world, serial, "CTRL 0 off")
     run_ms(board, world, 2)
     # The fake ADC reports the tank's counts on every input; the reference follows that input.
@@ -280,3 +280,77 @@ def test_inverse_plus_adapts_and_the_board_saves_the_table_atomically():
     assert why is None and saved != before  # a valid blob (CRC resealed), and the adapted one
     assert lut.on_time_us(20000, 6000) == ch.lut.on_time_us(20000, 6000) < Lut(before).on_time_us(20000, 6000)
     assert ch.adapted_blob(8) is None  # nothing new since
+
+
+def test_a_frozen_reading_closes_the_valves():
+    # Valves closed: 1.5 s of identical readings; a working valve: 30 ms.
+    for ref, limit_ms in ((0, 1500), (40000, 30)):
+        board, world, serial = boot(CONFIG, synthetic_blob())
+        ask(board, world, serial, "CTRL 0 hysteresis")
+        run_ms(board, world, 200)
+        ask(board, world, serial, "SET 0 %d" % ref)
+        world.forced = world.counts()  # the sensor freezes
+        run_ms(board, world, limit_ms + 10)
+        ok, _, f = reply(ask(board, world, serial, "READ 0"))
+        assert "frozen" in f["fault"] and world.pins.get(2, 0) == 0 and world.pins.get(3, 0) == 0, (ref, f)
+    # A live reading at rest for as long is no fault.
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 off")
+    run_ms(board, world, 3000)
+    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"
+
+
+def test_a_leak_to_atmosphere_closes_the_valves():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 hysteresis")
+    ask(board, world, serial, "SET 0 40000")
+    run_ms(board, world, 2500)
+    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"  # settled, no leak yet
+    world.leak = -3  # 3 kPa/s out through a hole
+    run_ms(board, world, 1100)
+    ok, _, f = reply(ask(board, world, serial, "READ 0"))
+    assert "drain" in f["fault"] and world.opened == 1
+    p = world.p
+    run_ms(board, world, 500)
+    assert world.opened == 1 and world.p < p  # closed, not fighting the leak
+
+
+def test_a_lost_supply_closes_the_valves_but_a_filling_receiver_does_not():
+    cfg = CONFIG.replace('"channels"', '"supply_sensor": {"type": "analog", "adc": 1, "range_kpa": 103.421},\n  '
+                                       '"channels"')
+    world = World()
+    world.supply_pin = 27
+    world.supply_pa = 5000  # at boot the pump is still filling the receiver
+    board, world, serial = boot(cfg, synthetic_blob(), world)
+    run_ms(board, world, 50)
+    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"
+    world.supply_pa = 100000
+    run_ms(board, world, 50)
+    ask(board, world, serial, "SET 0 30000")
+    world.supply_pa = 10000  # the supply is lost (under supply_min, 20 kPa by default)
+    run_ms(board, world, 3)
+    ok, _, f = reply(ask(board, world, serial, "READ 0"))
+    assert "supply" in f["fault"] and world.pins.get(2, 0) == 0
+    ok, _, st = reply(ask(board, world, serial, "STATUS"))
+    assert st["supply_pa"] == "0" or int(st["supply_pa"]) < 20000
+
+
+def test_a_boot_after_power_loss_is_reported_until_cleared():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    assert reply(ask(board, world, serial, "STATUS"))[2]["boot"] == "clean"
+    # The power goes: no clean stop, so the marker stays; the next boot finds it.
+    from firmware.app import Board
+    from tests.core.fakes import FakeClock, FakeSerial, make_machine
+
+    serial2 = FakeSerial()
+    board2 = Board(make_machine(world), board.store, FakeClock(world), serial2)
+    assert any("without a clean stop" in ln for ln in serial2.lines)
+    ok, _, st = reply(ask(board2, world, serial2, "STATUS"))
+    assert st["boot"] == "unclean" and "fault:none" in st["ch0"]  # reported, and the channel runs
+    assert reply(ask(board2, world, serial2, "STATUS"))[2]["boot"] == "unclean"  # latched
+    reply(ask(board2, world, serial2, "CLEAR"))
+    assert reply(ask(board2, world, serial2, "STATUS"))[2]["boot"] == "clean"
+    # A clean stop removes the marker.
+    board2.close_all()
+    board3 = Board(make_machine(world), board.store, FakeClock(world), FakeSerial())
+    assert board3.server.boot == "clean"

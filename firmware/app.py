@@ -246,8 +246,8 @@ class Board:
                 now = self.clock.ticks_us()
                 self.step(now)
                 t = ticks_add(t, self.tick_us)
-                if ticks_diff(t, now) < -100 * self.tick_us:
-                    t = now  # a long stall: do not try to catch up tick by tick
+                if ticks_diff(t, now) < 0:
+                    t = now  # late: no burst of catch-up ticks (time is passed in; none is owed)
                 self.clock.sleep_until(t)
         finally:
             self.close_all()

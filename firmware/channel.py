@@ -6,8 +6,8 @@
 # reading or a leak-in vents (a charge valve stuck open cannot be closed off); a sensor fault, a
 # frozen reading, a stall, a leak out or a lost supply close both valves.  tick() allocates nothing.
 
-from shared.compat import const, ticks_diff
 from shared.blob import reseal
+from shared.compat import const, ticks_diff
 from shared.controllers import NEEDS_LUT, make
 from shared.experiment import DONE, Experiment
 from shared.pulse import PulseTimer
@@ -27,9 +27,11 @@ F_STALL = const(32)  # the loop stopped ticking (the timer guard saw it)
 F_FROZEN = const(64)  # the reading stopped changing at all (a live sensor always shows noise)
 F_DRAIN = const(128)  # the pressure fell with both valves closed: a leak to atmosphere
 F_SUPPLY = const(256)  # the receiver sensor reads under supply_min (set by the board)
+F_NOISY = const(512)  # the reading jumps up and back (or down and back) further than air can move
 FAULT_NAMES = (("over", F_OVER), ("sensor", F_SENSOR), ("stuck", F_STUCK), ("nolut", F_NOLUT), ("leak", F_LEAK),
-               ("stall", F_STALL), ("frozen", F_FROZEN), ("drain", F_DRAIN), ("supply", F_SUPPLY))
-_CLOSE = const(2 | 32 | 64 | 128 | 256)  # F_SENSOR F_STALL F_FROZEN F_DRAIN F_SUPPLY: hold, both closed
+               ("stall", F_STALL), ("frozen", F_FROZEN), ("drain", F_DRAIN), ("supply", F_SUPPLY),
+               ("noisy", F_NOISY))
+_CLOSE = const(2 | 32 | 64 | 128 | 256 | 512)  # F_SENSOR STALL FROZEN DRAIN SUPPLY NOISY: both closed
 _VENT = const(4 | 16)  # F_STUCK F_LEAK: a valve stuck open or a leak-in cannot be closed off
 
 _STUCK_US = const(300000)  # a working valve open this long must move the reading ...
@@ -38,8 +40,14 @@ _STUCK_MIN_PA = const(5000)  # a discharge valve only works above this
 _LEAK_QUIET_US = const(2000000)  # closed this long, relaxation is over, and then ...
 _LEAK_WINDOW_US = const(500000)  # ... a rise of _LEAK_PA within this window is a leak-in
 _LEAK_PA = const(2000)
-_DRAIN_PA = const(1000)  # ... and a fall this large within the window is a leak out (relaxation
-#                          2 s after a pulse moves at most 0.6 kPa per 0.5 s on the paper's rig)
+_DRAIN_PA = const(1000)  # ... a fall this large within one window is a leak out (relaxation 2 s
+#                          after a pulse moves at most 0.6 kPa per 0.5 s on the paper's rig), and
+_DRAIN_MIN_PA = const(300)  # ... so are falls of this much in _DRAIN_RUN windows in a row that do
+_DRAIN_RUN = const(3)  # not shrink by a fifth each (a relaxation decays ~3x per window, a hole not)
+_REFILL_STEADY_US = const(10000000)  # the reference constant this long, then _REFILL_N charges
+_REFILL_N = const(3)  # with no discharge between, all within _REFILL_STEADY_US, mean the air keeps
+#                       leaking out between the controller's top-ups (a hole it is compensating)
+_SPIKE_PA = const(1500)  # one sample's step beyond any valve's reach in 1 ms (0.9 mm: ~0.7 kPa)
 _FROZEN_OPEN = const(30)  # identical readings in a row while a valve works ...
 _FROZEN_CLOSED = const(1500)  # ... or with both closed, mean the sensor froze
 
@@ -67,6 +75,13 @@ class Channel:
         self.closed_since = 0  # measured over windows starting at window_at from window_pa
         self.window_at = 0
         self.window_pa = 0
+        self.drain_run = 0  # windows in a row whose fall looked like a leak out, and the last fall
+        self.last_fall = 0
+        self.ref_at = 0  # when the reference last changed
+        self.refills = 0  # charge openings in a row since the reference has been steady ...
+        self.refill_at = 0  # ... and when the first of them opened
+        self.step_pa = 0  # the last sample-to-sample change, and a decaying count of spikes
+        self.spikes = 0
         self.same = 0  # readings in a row identical to last_p
         self.last_p = -1
         self.exp_done = False  # an experiment finished and its reply is owed
@@ -113,6 +128,7 @@ class Channel:
         self.faults &= F_NOLUT if self.lut is None else 0  # no table is no fault one can clear
         self.moved_pa = self.p_pa
         self.same = 0
+        self.spikes = 0
 
     def fault_text(self):
         names = [n for n, bit in FAULT_NAMES if self.faults & bit]
@@ -146,11 +162,23 @@ class Channel:
         self.out = bits
 
     def _watch(self, now_us, p):
-        # Sensor faults; a reading that does not move while a valve works against a real
-        # pressure difference (stuck sensor or valve); a rise while both valves have been
-        # closed for long enough that relaxation is over (a leak-in, a charge valve stuck open).
+        # Sensor faults; a noisy or frozen reading; a reading that does not move while a valve
+        # works against a real pressure difference (stuck sensor or valve); a rise or a fall
+        # while both valves have been closed for long enough that relaxation is over (a leak-in
+        # or a charge valve stuck open; a leak out).  A faulty sensor's reading proves nothing
+        # more, so the other checks wait for it to be cleared.
         if self.sensor.fault:
             self.faults |= F_SENSOR
+        if self.faults & (F_SENSOR | F_NOISY | F_FROZEN):
+            return
+        d1 = p - self.last_p
+        if (d1 > _SPIKE_PA and self.step_pa < -_SPIKE_PA) or (d1 < -_SPIKE_PA and self.step_pa > _SPIKE_PA):
+            self.spikes += 4
+            if self.spikes >= 12:
+                self.faults |= F_NOISY
+        elif self.spikes:
+            self.spikes -= 1
+        self.step_pa = d1
         if p == self.last_p:
             self.same += 1
         else:
@@ -166,11 +194,13 @@ class Channel:
                 self.window_at = now_us
                 self.window_pa = p
             if ticks_diff(now_us, self.window_at) >= _LEAK_WINDOW_US:
-                if ticks_diff(self.window_at, self.closed_since) >= _LEAK_QUIET_US:  # the window began quiet
-                    if p - self.window_pa > _LEAK_PA:
-                        self.faults |= F_LEAK
-                    elif self.window_pa - p > _DRAIN_PA:
-                        self.faults |= F_DRAIN
+                if ticks_diff(self.window_at, self.closed_since) < _LEAK_QUIET_US:
+                    self.drain_run = 0  # the window began while the last pulse still relaxed
+                    self.last_fall = 0
+                elif p - self.window_pa > _LEAK_PA:
+                    self.faults |= F_LEAK
+                else:
+                    self._drain(self.window_pa - p)
                 self.window_at = now_us
                 self.window_pa = p
             self.moved_at = now_us
@@ -184,11 +214,36 @@ class Channel:
         elif ticks_diff(now_us, self.moved_at) > _STUCK_US:
             self.faults |= F_STUCK
 
+    def _drain(self, fall):
+        # One window's fall in pressure with the valves long closed: a leak out?
+        if fall >= _DRAIN_MIN_PA and 5 * fall >= 4 * self.last_fall:
+            self.drain_run += 1
+        else:
+            self.drain_run = 0
+        self.last_fall = fall
+        if fall > _DRAIN_PA or self.drain_run >= _DRAIN_RUN:
+            self.faults |= F_DRAIN
+
+    def _refill(self, now_us, bits):
+        # The controller opens a valve on a reference that has long been steady.
+        if bits != CHARGE or ticks_diff(now_us, self.ref_at) < _REFILL_STEADY_US:
+            self.refills = 0
+            return
+        if self.refills == 0 or ticks_diff(now_us, self.refill_at) > _REFILL_STEADY_US:
+            self.refills = 0
+            self.refill_at = now_us
+        self.refills += 1
+        if self.refills >= _REFILL_N:
+            self.faults |= F_DRAIN
+
     def tick(self, now_us, ref_pa, supply_pa=0):
         # Read, check, decide, drive.  Returns the valve bits driven.
         self.now = now_us
         p = self.sensor.read()
         self.p_pa = p
+        if ref_pa != self.ref_pa:
+            self.ref_at = now_us
+            self.refills = 0
         self.ref_pa = ref_pa
         self._watch(now_us, p)
         if p > self.cfg["max_pa"] and not self.faults & F_SENSOR:
@@ -221,5 +276,7 @@ class Channel:
             if self.controller_name == "inverse-plus":
                 self.ctl.supply_pa = supply_pa
             bits = self.ctl.update(now_us, p, ref_pa)
+            if bits != self.out and bits:
+                self._refill(now_us, bits)
         self._drive(bits)
         return self.out

@@ -1,11 +1,13 @@
 """Inject each fault into a virtual board and measure how the firmware copes: RELIABILITY.md.
 
-    python tools/reliability.py [--out RELIABILITY.md]
+    python tools/reliability.py [--out RELIABILITY.md] [--only KIND ...]
 
 Per fault: a virtual 0.9 mm board (firmware in the MicroPython unix port) holds 30 kPa with the
 hysteresis controller under a 60 kPa limit; the fault strikes at 5 s of plant time; telemetry
 at 500 Hz gives the detection time and what the valves did; the supervisor gives the true peak
-pressure; READ and CLEAR show the fault reported and latched.
+pressure; READ and CLEAR show the fault reported and latched.  Then the figures for cut table
+writes, corrupt blobs, protocol fuzzing (100 000 lines on the unix port) and bad configs, and the
+last soak run (results/soak.log, from tools/soak.py).
 """
 
 import argparse
@@ -18,7 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from host.link import Link, LinkError  # noqa: E402
-from sim.faults import KINDS  # noqa: E402
+from sim.faults import KINDS, POWER_OFF_US  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 FAULT_AT_S = 5.0
@@ -31,6 +33,7 @@ def config(i2c):
     cfg["limits"]["max_kpa"] = LIMIT_KPA
     ch = cfg["channels"][0]
     ch["controller"] = "hysteresis"
+    cfg["supply_sensor"] = {"type": "analog", "adc": 1, "range_kpa": 103.421}  # the rig's receiver sensor
     if i2c:
         ch["sensor"] = {"type": "i2c", "bus": 0, "address": 40, "range_kpa": 103.421}
     return cfg
@@ -61,14 +64,22 @@ def scenario(kind):
                 detected = t
             if detected is not None and after is None and t >= detected + 50:
                 after = v
-            if t > (FAULT_AT_S + 4) * 1000:
+            if t > (FAULT_AT_S + 12) * 1000:
                 break
         link.request("STREAM 0")
-        read1 = link.request("READ 0")["fault"]
-        read2 = link.request("READ 0")["fault"]
-        res.update(detected_ms=None if detected is None else detected - FAULT_AT_S * 1000,
-                   valves_after={0: "closed", 1: "charging", 2: "venting"}.get(after, "-"),
-                   reported=read1, latched=read1 == read2 and read1 not in ("none", "nolut"))
+        if kind == "power-loss":
+            # The board went dark (valves unpowered, so closed) and booted again: it must say so.
+            boot1 = link.request("STATUS")["boot"]
+            boot2 = link.request("STATUS")["boot"]
+            res.update(detected_ms=POWER_OFF_US / 1000 if boot1 == "unclean" else None,
+                       valves_after="closed (unpowered)", reported="boot=" + boot1,
+                       latched=boot1 == boot2 == "unclean")
+        else:
+            read1 = link.request("READ 0")["fault"]
+            read2 = link.request("READ 0")["fault"]
+            res.update(detected_ms=None if detected is None else detected - FAULT_AT_S * 1000,
+                       valves_after={0: "closed", 1: "charging", 2: "venting"}.get(after, "-"),
+                       reported=read1, latched=read1 == read2 and read1 not in ("none", "nolut"))
         link.close()
     except LinkError as e:
         res["error"] = str(e)
@@ -78,6 +89,112 @@ def scenario(kind):
     peak = [ln for ln in err.splitlines() if "true peak" in ln]
     res["peak_kpa"] = float(peak[-1].split("true peak ")[1].split()[0]) if peak else None
     return res
+
+
+def storage_figures():
+    """Cut writes at every byte offset; every byte flipped; every truncation; a board on each."""
+    from collections import Counter
+
+    from firmware.store import Store
+    from shared.blob import BlobError, parse
+    from shared.lut import Lut
+    from tests.core.fakes import CONFIG, ask, boot
+    from tests.core.fixtures import synthetic_blob
+
+    old, new = synthetic_blob(settle_ms=100), synthetic_blob(settle_ms=200)
+    loaded = Counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        for cut in range(len(new) + 1):
+            d = Path(tmp) / str(cut)
+            d.mkdir()
+            (d / "lut0.bin").write_bytes(old)
+            (d / "lut0.bin.new").write_bytes(new[:cut])
+            data, _, why = Store(str(d)).load("lut0.bin", Lut)
+            loaded["old" if data == old else "new" if data == new else "corrupt" if data else "none"] += 1
+    reasons, rejected, opened = Counter(), 0, 0
+    variants = [bytes(b ^ 0xFF if i == k else b for i, b in enumerate(new)) for k in range(len(new))]
+    variants += [new[:n] for n in range(len(new))]
+    for bad in variants:
+        try:
+            parse(bad)
+        except BlobError as e:
+            rejected += 1
+            reasons[str(e).split(":")[0].split(" b'")[0].split(" got")[0]] += 1
+        board, world, serial = boot(CONFIG, bad)
+        ask(board, world, serial, "SET 0 30000", ms=30)
+        opened += world.opened
+    top = ", ".join(f"{r} ({n})" for r, n in reasons.most_common(4))
+    return ["## Cut writes and corrupt tables (`python tools/reliability.py`, in-process)", "",
+            f"- A new table's write cut at every byte offset, 0..{len(new)} (the old table in place): "
+            f"the old table loads {loaded['old']} times, the new one {loaded['new']} (the complete write), "
+            f"a corrupt one {loaded['corrupt']} times, none {loaded['none']} times. The three rename steps "
+            "are covered by tests/core/test_reliability.py.",
+            f"- Every single byte flipped ({len(new)} blobs) and every truncation ({len(new)} lengths): "
+            f"{rejected} of {len(variants)} rejected with a reason ({top}, ...); a board booted on each "
+            f"and sent `SET 0 30000` opened a valve {opened} times.", ""]
+
+
+def fuzz_figures():
+    from host.toolchain import find
+
+    exe = find("micropython")
+    if not exe:
+        return ["## Protocol fuzzing", "", "- not run: no MicroPython unix port on this platform", ""]
+    env = dict(__import__("os").environ, MICROPYPATH=f"{ROOT}:.frozen")
+    out = subprocess.run([exe, "tests/fuzz_firmware.py", "100000"], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=1800).stdout.strip()
+    return ["## Protocol fuzzing (`MICROPYPATH=.:.frozen micropython tests/fuzz_firmware.py 100000`)", "",
+            f"- `{out}`: every malformed line (random bytes, too many arguments, mangled names, wrong "
+            "argument forms) got exactly one `ERR`, no valve opened, and `HELLO` still answers. "
+            "tests/test_reliability.py also sends binary garbage over the virtual board's pty.", ""]
+
+
+def config_figures():
+    from tests.core.fakes import CONFIG, ask, boot
+    from tests.core.fixtures import synthetic_blob
+
+    cases = (("a missing key", CONFIG.replace('"limits": {"max_kpa": 80.0, "min_kpa": -5.0, "max_on_ms": 3000},', ""),
+              None),
+             ("a wrong type", CONFIG.replace('"max_kpa": 80.0', '"max_kpa": "high"'), None),
+             ("pins that clash", CONFIG.replace('"discharge_pin": 3', '"discharge_pin": 2'), None),
+             ("a channel without a LUT", CONFIG, "none"))
+    lines = ["## Bad config files (`python tools/reliability.py`, in-process)", "",
+             "| config | said at boot (and by STATUS) | valve openings after SET 0 30000 |", "|---|---|---|"]
+    for name, text, lut in cases:
+        board, world, serial = boot(text, None if lut else synthetic_blob())
+        said = [ln[len("# boot: "):] for ln in serial.lines if ln.startswith("# boot:")]
+        status = ask(board, world, serial, "STATUS")[-1]
+        ask(board, world, serial, "SET 0 30000", ms=100)
+        text = said[0].split("config.json: ")[-1] if said else "-"
+        shown = "problem0=" in status
+        lines.append(f"| {name} | {text}{'' if shown else ' (not in STATUS)'} | {world.opened} |")
+    return lines + [""]
+
+
+def soak_figures():
+    log = ROOT / "results/soak.log"
+    cmd = "MICROPYPATH=.:.frozen micropython tools/soak.py 60 > results/soak.log"
+    if not log.exists():
+        return ["## Soak", "", f"- not run yet (`{cmd}`)", ""]
+    text = log.read_text().strip().splitlines()
+    return ["## Soak (`" + cmd + "`)", "", "Four channels (inverse-plus, inverse-plus, inverse, hysteresis) on "
+            "four simulated tanks, random references every 2-8 s, against the real clock of this shared "
+            "machine:", "", "```", *text[-4:], "```", ""]
+
+
+READING = """Reading the table: sensor faults (open, short, NAK, diagnostic, noise) are caught within
+a tick or a few (goal <= 20 ms) and close the valves; a reading that freezes is caught after 1.5 s
+with the valves closed (30 ms with a valve working), since a live sensor never repeats a count
+that long. A charge valve stuck open is caught as a reading that venting cannot move, vented, and
+the pump stopped: the pressure stays under the limit. A lost supply is seen on the receiver sensor
+(under `limits.supply_min_kpa`, once the receiver had filled after boot) and closes the valves. A
+leak to atmosphere that the controller keeps topping up shows as charge after charge on a
+reference steady for 10 s (three within 10 s); a leak with the valves resting shows as a fall
+after the relaxation is over; either closes the valves. A stall is flagged by the 10 ms timer
+guard; on the virtual board the guard only runs when the loop resumes, so its figure is the
+stall's length (on a board the hardware timer fires during it, after 100 ms). A power loss leaves
+the valves unpowered, so closed; the board finds its run marker at the next boot, says so, and
+STATUS reports `boot=unclean` until CLEAR (the channels run meanwhile: a gripper has no PC)."""
 
 
 def main(argv=None):
@@ -101,14 +218,9 @@ def main(argv=None):
         lines.append(f"| {r['fault']} | {KINDS[r['fault']]} | {det} | {r.get('valves_after', '-')} | "
                      f"{r.get('reported', r.get('error', '-'))} | {'yes' if r.get('latched') else 'no'} | "
                      f"{'-' if r.get('peak_kpa') is None else '%.1f kPa' % r['peak_kpa']} |")
-    lines += ["", "Reading the table: sensor faults are caught within a tick (goal <= 20 ms) and close the valves; "
-              "a charge valve stuck open is caught as a reading that venting cannot move, and vented, so the "
-              "pressure stays under the limit. A stall is flagged by the 10 ms timer guard; on the virtual board "
-              "the guard only runs when the loop resumes, so its figure is the stall's length (on a board the "
-              "hardware timer fires during it, after 100 ms). Not detected yet: a frozen reading while no valve "
-              "works (nothing to compare against), a slow leak to atmosphere and a lost supply (the controller "
-              "just pulses again), and a power loss (the board reboots with its valves closed; there is nothing "
-              "to latch). A noisy sensor is flagged, but as a leak.", ""]
+    lines += ["", READING, ""]
+    if not args.only:
+        lines += storage_figures() + fuzz_figures() + config_figures() + soak_figures()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 

@@ -354,3 +354,35 @@ def test_a_boot_after_power_loss_is_reported_until_cleared():
     board2.close_all()
     board3 = Board(make_machine(world), board.store, FakeClock(world), FakeSerial())
     assert board3.server.boot == "clean"
+
+
+def test_a_leak_the_controller_keeps_topping_up_is_caught_too():
+    # A hole big enough that hysteresis recharges every ~1.2 s: never 2 s of quiet, but charge
+    # after charge on a reference that has been steady for 10 s.
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 hysteresis")
+    world.p = 40000
+    world.leak = -12
+    ask(board, world, serial, "SET 0 40000")
+    run_ms(board, world, 9900)
+    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none" and world.opened >= 6
+    run_ms(board, world, 4000)
+    assert "drain" in reply(ask(board, world, serial, "READ 0"))[2]["fault"]
+    # Without the hole, 15 s on the same reference raise nothing.
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 hysteresis")
+    ask(board, world, serial, "SET 0 40000")
+    run_ms(board, world, 15000)
+    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"
+
+
+def test_a_noisy_reading_closes_the_valves():
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "SET 0 30000")
+    run_ms(board, world, 20)
+    base = world.counts()
+    for k in range(6):  # +-2.2 kPa sample to sample: no air moves like that
+        world.forced = base + (1000 if k % 2 else -1000)
+        run_ms(board, world, 1)
+    ok, _, f = reply(ask(board, world, serial, "READ 0"))
+    assert f["fault"] == "noisy" and world.pins.get(2, 0) == 0 and world.pins.get(3, 0) == 0

@@ -94,6 +94,8 @@ def parse_args(argv):
     ap.add_argument("--install", action="store_true", help="upload the new table to the board (--port only)")
     ap.add_argument("--t-max", type=float, help="valve maximum on-time, s (default: the paper's for the orifice)")
     ap.add_argument("--holdout", type=int, default=40, help="random held-out pulses to check the table (default 40)")
+    ap.add_argument("--holdout-max-ms", type=float, metavar="MS",
+                    help="longest held-out pulse (default: as far as the table reaches), to compare plans on one range")
     ap.add_argument("--seed", type=int, default=1, help="seed of the held-out pulses")
     ap.add_argument("--plot", metavar="DIR", help="write lut.png (Fig. 5 style) and forward.png there")
     ap.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -163,8 +165,9 @@ def main(argv=None):
                "rig_time_s": round(rig_s, 1), "blob_bytes": len(blob), "settle_ms": lut.header["settle_ms"]}
     if args.holdout > 0:
         hbar = Progress("held-out check", args.quiet)
+        cap = None if args.holdout_max_ms is None else int(args.holdout_max_ms * 1000)
         results = holdout.run(rig, lut, args.holdout, args.seed,
-                              progress=lambda d, n: hbar.show(d, n - d, 0.0))
+                              progress=lambda d, n: hbar.show(d, n - d, 0.0), t_max_us=cap)
         hbar.end()
         summary["holdout"] = holdout.summary_kpa(results)
     if args.plot:

@@ -26,8 +26,11 @@ def predicted_dp(lut, p_pa, valve, on_us, e_max=60000):
     return sign * hi
 
 
-def run(rig, lut, n, seed=0, t_min_us=20000, progress=None):
-    """Fire n random pulses (seeded); return a list of (sample, predicted_pa, error_pa)."""
+def run(rig, lut, n, seed=0, t_min_us=20000, progress=None, t_max_us=None):
+    """Fire n random pulses (seeded); return a list of (sample, predicted_pa, error_pa).
+
+    On-times are uniform from t_min_us to what the table says reaches 55 kPa up or 90 % of the
+    way down, capped at t_max_us when given (to compare tables on a common range)."""
     rng = random.Random(seed)
     out = []
     while len(out) < n:
@@ -35,6 +38,8 @@ def run(rig, lut, n, seed=0, t_min_us=20000, progress=None):
         p0 = rng.uniform(5000 if valve == DISCHARGE else 0, 50000)
         reach = TOP_PA - p0 if valve == CHARGE else -0.9 * p0
         t_reach = lut.on_time_us(int(p0), int(reach))
+        if t_max_us is not None:
+            t_reach = min(t_reach, t_max_us)
         if t_reach <= t_min_us:
             continue
         on_us = int(rng.uniform(t_min_us, t_reach))

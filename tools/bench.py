@@ -143,32 +143,46 @@ def _calibrate_json(args):
 
 
 def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
-    """Fast against paper plan: rig time and held-out accuracy (same seed, same held-out pulses)."""
+    """Fast against paper plan: rig time and held-out accuracy (same seed, same held-out pulses).
+
+    The paper's table stops at its valve maximum; the fast plan's ladder reaches further, so fast
+    is also checked on the paper's range (held-out pulses capped there): the like-for-like figure."""
     import tempfile
     from concurrent.futures import ThreadPoolExecutor
 
+    from host.plans import t_max_for
+
     tmp = Path(tempfile.mkdtemp(prefix="pneu-bench-"))
-    jobs = [(d, plan) for d in orifices for plan in ("fast", "paper")]
+    jobs = [(d, plan, cap) for d in orifices for plan, cap in (("fast", False), ("fast", True), ("paper", False))]
+
+    def one(j):
+        d, plan, cap = j
+        extra = ["--holdout-max-ms", str(t_max_for(d) / 1000)] if cap else []
+        return _calibrate_json(["--orifice", str(d), "--plan", plan, "--holdout", str(holdout), "--seed", "7",
+                                "--out", str(tmp / f"{plan}-{d}-{cap}.bin"), *extra])
+
     with ThreadPoolExecutor(2) as pool:
-        res = dict(zip(jobs, pool.map(lambda j: _calibrate_json(
-            ["--orifice", str(j[0]), "--plan", j[1], "--holdout", str(holdout), "--seed", "7",
-             "--out", str(tmp / f"{j[1]}-{j[0]}.bin")]), jobs)))
+        res = dict(zip(jobs, pool.map(one, jobs)))
     lines = ["## Calibration plans (host/calibrate.py --sim), rig time and held-out accuracy", "",
              f"Held-out: {holdout} random pulses (seed 7), |settled dP - the table's prediction|. Command: "
-             "`python host/calibrate.py --sim --orifice D --plan fast|paper --holdout 200 --seed 7 --json`.", "",
-             "| orifice | plan | experiments | rig time | rig time ratio paper/fast | held-out median | held-out p95 |",
-             "|---|---|---|---|---|---|---|"]
+             "`python host/calibrate.py --sim --orifice D --plan fast|paper --holdout 200 --seed 7 --json` "
+             "(`--holdout-max-ms` = the paper's valve maximum for the like-for-like row).", "",
+             "| orifice | plan | held-out on-times | experiments | rig time | rig time ratio paper/fast | "
+             "held-out median | held-out p95 |", "|---|---|---|---|---|---|---|---|"]
     for d in orifices:
-        f, p = res[(d, "fast")], res[(d, "paper")]
-        for name, r in (("fast", f), ("paper", p)):
-            ratio = f"{p['rig_time_s'] / f['rig_time_s']:.1f}x" if name == "fast" else ""
-            lines.append(f"| {d} mm | {name} | {r['experiments']} | {r['rig_time_s'] / 60:.1f} min | {ratio} | "
+        p = res[(d, "paper", False)]
+        top = f"<= {t_max_for(d) / 1e6:g} s"
+        for name, cap, label in (("fast", False, "its own range"), ("fast", True, top), ("paper", False, top)):
+            r = res[(d, name, cap)]
+            ratio = f"{p['rig_time_s'] / r['rig_time_s']:.1f}x" if name == "fast" else ""
+            lines.append(f"| {d} mm | {name} | {label} | {r['experiments']} | {r['rig_time_s'] / 60:.1f} min | {ratio} | "
                          f"{r['holdout']['median_kpa']:.3f} kPa | {r['holdout']['p95_kpa']:.3f} kPa |")
-        print("\n".join(lines[-2:]), flush=True)
-    return lines + ["", "Goals at 0.9 mm: median <= 0.3 kPa, p95 <= 1 kPa; fast uses >= 10x less rig time. The held-out "
-                    "pulses span each table's own on-time range, and the fast plan's reaches further (its ladder "
-                    "extends past the paper's valve maximum while longer pulses still change the settled pressure), "
-                    "so its held-out set includes long pulses that the paper plan never calibrates.", ""]
+        print("\n".join(lines[-3:]), flush=True)
+    return lines + ["", "Goals at 0.9 mm: median <= 0.3 kPa, p95 <= 1 kPa; fast uses >= 10x less rig time at no worse "
+                    "held-out accuracy. The fast plan's ladder extends past the paper's valve maximum while longer "
+                    "pulses still change the settled pressure, so on its own range its held-out set includes long "
+                    "pulses (seconds of deflation) that the paper plan never calibrates; the rows capped at the "
+                    "paper's valve maximum compare the two tables on the same pulses.", ""]
 
 
 def firmware_section():

@@ -14,7 +14,7 @@ import sys
 import time
 
 from firmware.app import STALL_US, Board
-from tests.core.fakes import FakeSerial, scratch_store, write_file
+from tests.core.fakes import FakeSerial, make_machine, scratch_store, write_file
 from tests.core.fixtures import Lcg, synthetic_blob
 
 PINS = ((2, 3), (6, 7), (8, 9), (10, 11))
@@ -29,6 +29,7 @@ class Tanks:
     def __init__(self):
         self.p = [0, 0, 0, 0]
         self.pins = {}
+        self.opened = 0
         self.t_ms = 0
 
     def advance(self, ms):
@@ -40,44 +41,9 @@ class Tanks:
                 if self.pins.get(d):
                     self.p[k] -= self.p[k] * 3 // 1000
 
-    def word(self, k):
+    def i2c_word(self, address):
+        k = address - 40
         return 1638 + (self.p[k] * 1267) // 10000 + (self.t_ms + k) % 3 - 1
-
-
-def machine(tanks):
-    class Pin:
-        OUT = 1
-        IN = 0
-        PULL_UP = 1
-
-        def __init__(self, n, mode=0, pull=None, value=None):
-            self.n = n
-            if value is not None:
-                tanks.pins[n] = value
-
-        def init(self, *args):
-            pass
-
-        def value(self, v=None):
-            if v is None:
-                return tanks.pins.get(self.n, 1)
-            tanks.pins[self.n] = v
-
-    class I2C:
-        def __init__(self, bus, sda=None, scl=None, freq=400000):
-            pass
-
-        def readfrom_into(self, address, buf):
-            c = tanks.word(address - 40)
-            buf[0] = (c >> 8) & 0x3F
-            buf[1] = c & 0xFF
-
-    class Machine:
-        pass
-
-    m = Machine()
-    m.Pin, m.I2C = Pin, I2C
-    return m
 
 
 def main(minutes):
@@ -87,7 +53,7 @@ def main(minutes):
     for k in range(4):
         write_file(store, "lut%d.bin" % k, synthetic_blob())
     serial = FakeSerial()
-    board = Board(machine(tanks), store, None, serial)
+    board = Board(make_machine(tanks), store, None, serial)
     if len(board.channels) != 4:
         print("boot failed:", board.problems)
         return 1

@@ -31,6 +31,15 @@ class World:
         c += self.dither()
         return max(0, min(65535, c))
 
+    def adc_word(self, pin):
+        if pin == self.supply_pin:
+            return 6553 + (self.supply_pa * 507) // 1000 + self.dither()
+        return self.counts()
+
+    def i2c_word(self, address):
+        # Every address answers with the tank's pressure as an SSC I2C reading.
+        return 1638 + (self.p * 1267) // 10000 + self.dither()  # 13107 counts per 103421 Pa
+
     def dither(self):
         return (self.t // 1000) % 3 - 1 if self.noise else 0
 
@@ -44,6 +53,7 @@ class World:
 
 
 def make_machine(world):
+    # A machine module around a world with .pins, .opened, .adc_word(pin) and .i2c_word(address).
     class Pin:
         OUT = 1
         IN = 0
@@ -69,17 +79,14 @@ def make_machine(world):
             self.n = pin.n
 
         def read_u16(self):
-            if self.n == world.supply_pin:
-                return 6553 + (world.supply_pa * 507) // 1000 + world.dither()
-            return world.counts()
+            return world.adc_word(self.n)
 
     class I2C:
-        # Every address answers with the tank's pressure as an SSC I2C reading.
         def __init__(self, bus, sda=None, scl=None, freq=400000):
             self.bus = bus
 
         def readfrom_into(self, address, buf):
-            c = 1638 + (world.p * 1267) // 10000 + world.dither()  # 13107 counts per 103421 Pa
+            c = world.i2c_word(address)
             buf[0] = (c >> 8) & 0x3F
             buf[1] = c & 0xFF
 

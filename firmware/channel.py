@@ -48,7 +48,7 @@ _REFILL_STEADY_US = const(10000000)  # the reference constant this long, then _R
 _REFILL_N = const(3)  # with no discharge between, all within _REFILL_STEADY_US, mean the air keeps
 #                       leaking out between the controller's top-ups (a hole it is compensating)
 _SPIKE_PA = const(1500)  # one sample's step beyond any valve's reach in 1 ms (0.9 mm: ~0.7 kPa)
-_FROZEN_OPEN = const(30)  # identical readings in a row while a valve works ...
+_FROZEN_OPEN = const(15)  # identical readings in a row while a valve works (>= 1 count a ms) ...
 _FROZEN_CLOSED = const(1500)  # ... or with both closed, mean the sensor froze
 
 class Channel:

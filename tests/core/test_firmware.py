@@ -283,8 +283,8 @@ def test_inverse_plus_adapts_and_the_board_saves_the_table_atomically():
 
 
 def test_a_frozen_reading_closes_the_valves():
-    # Valves closed: 1.5 s of identical readings; a working valve: 30 ms.
-    for ref, limit_ms in ((0, 1500), (40000, 30)):
+    # Valves closed: 1.5 s of identical readings; a working valve: 15 ms.
+    for ref, limit_ms in ((0, 1500), (40000, 15)):
         board, world, serial = boot(CONFIG, synthetic_blob())
         ask(board, world, serial, "CTRL 0 hysteresis")
         run_ms(board, world, 200)

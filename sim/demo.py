@@ -97,6 +97,8 @@ def board_session(out):
                                capture_output=True, text=True, timeout=180)
             if r.returncode:
                 raise RuntimeError(r.stderr.strip())
+            # A blank board every run: the last demo's sweep is not one to resume.
+            (RESULTS / "board-samples.csv").unlink(missing_ok=True)
             r = subprocess.run([sys.executable, "host/calibrate.py", "--port", board.port, "--budget", str(BOARD_BUDGET),
                                 "--holdout", "20", "--install", "--quiet", "--json",
                                 "--out", str(RESULTS / "board-lut.bin"), "--raw", str(RESULTS / "board-samples.csv")],

@@ -174,6 +174,7 @@ def write_table(results, board):
     for d in ORIFICES:
         lines.append(f"- {d} mm: large-step {ratio(d, 'large-step', 'inverse', 'oracle'):.2f}, "
                      f"small-step {ratio(d, 'small-step', 'inverse', 'oracle'):.2f}")
+    lines += dead_zone_section(results)
     lines += ["", "## Why a ratio misses", "",
               "On the large steps every one-pulse-per-step controller, the oracle included, pays for the wall's "
               "relaxation: to rise 10-90 % in 0.19 s (the paper's figure) with the mid-range compliance that makes "
@@ -199,6 +200,33 @@ def write_table(results, board):
         lines.append("")
     (RESULTS / "TABLE.md").write_text("\n".join(lines) + "\n")
     return lines
+
+
+def dead_zone_section(results):
+    """Steady state at 0.9 mm beside the paper's, and how much of it the dead-zone curve explains."""
+    from shared.lut import Lut
+    from sim import signals
+
+    lut = Lut((RESULTS / "cache" / "lut-0.9.bin").read_bytes())
+    sig = signals.get("small-step")
+    prev, missed, sq = sig.p0_kpa, [], 0.0
+    for _, _, ref in sig.steps:
+        step_pa = int(round((ref - prev) * 1000))
+        if step_pa and abs(step_pa) < lut.resolution_pa(int(prev * 1000), step_pa):
+            missed.append(f"{prev:g}->{ref:g}")
+            sq += (ref - prev) ** 2
+        prev = ref
+    floor = (sq / len(sig.steps)) ** 0.5
+    big, small = (results[(0.9, s, "inverse")]["ss_rmse_kpa"] for s in ("large-step", "small-step"))
+    return ["", "## Steady state at 0.9 mm, and the dead zone", "",
+            f"Inverse SS RMSE: large-step {big:.2f} kPa (paper 1.85), small-step {small:.2f} kPa (paper 0.98). "
+            f"The table's dead-zone curve (the smallest change its shortest pulse, 20 ms, makes) rules out "
+            f"{len(missed)} of the small-step signal's {len(sig.steps)} steps ({', '.join(missed)} kPa): no pulse "
+            f"the table knows makes a change that small, so the controller rightly leaves them. Left alone they "
+            f"give an SS RMSE of {floor:.2f} kPa against the measured {small:.2f}: "
+            + ("the dead zone explains all of it. " if floor >= 0.95 * small else
+               "the rest is relaxation still under way in the second half of a 2 s segment. ")
+            + "The oracle, which may open for less than 20 ms, reaches them.", ""]
 
 
 def plot_responses(runs):

@@ -1,5 +1,5 @@
 # Soak test: the firmware on four channels, random references, against the real clock.
-#     MICROPYPATH=.:.frozen micropython tools/soak.py [MINUTES]     (default 60; also runs on CPython)
+#     MICROPYPATH=.:.frozen micropython tools/soak.py [MINUTES]     (default 60; MicroPython only)
 # Four tanks that fill towards a 100 kPa supply and vent towards 0, read over I2C (with a count
 # of noise, as live sensors show); channels run inverse-plus, inverse-plus, inverse, hysteresis.
 # Each minute: free heap after a collection, loop steps that took longer than the tick (missed

@@ -90,13 +90,18 @@ def median_of(fn, n):
 def pulse_error(board, world, ch, on_us):
     # One raw pulse at a 1 ms tick: actual open time on the pin minus the requested on-time.
     ch.set_controller("off")
+    ch.clear()
+    world.p = 0  # the longest pulse (250 ms at 400 Pa/ms) stays under the 102 kPa limit
     start = time.ticks_us()
     ch.start_pulse(start, 1, on_us)
     opened = closed = None
     t = start
     while closed is None:
+        if ch.faults:
+            raise RuntimeError("channel fault %s during the pulse" % ch.fault_text())
         now = time.ticks_us()
         ch.tick(now, 0)
+        world.advance_ms()  # the tank moves (a reading that never moves is a frozen sensor)
         if world.pins.get(2) and opened is None:
             opened = now
         if opened is not None and not world.pins.get(2):

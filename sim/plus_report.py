@@ -26,6 +26,10 @@ DRIFTS = (("nominal", None), ("supply 70 kPa", {"supply_kpa": 70}), ("30 % stiff
           ("orifice clogged 25 %", {"orifice_area_scale": 0.75}))
 
 
+NO_ADAPT = ALL & ~dict(OPTION_NAMES)["adapt"]
+NO_SUPPLY = ALL & ~dict(OPTION_NAMES)["supply"]
+
+
 def _job(job):
     kind, o, sig, ctl, opts, args = job
     blob = calibrated_lut(o, None, None)
@@ -44,7 +48,7 @@ def run_all(progress):
             for name, bit in OPTION_NAMES:
                 jobs.append(("ablate", o, s, "inverse-plus", ALL & ~bit, None))
         for _, args in DRIFTS:
-            for opts in (ALL, ALL & ~dict(OPTION_NAMES)["adapt"]):
+            for opts in (ALL, NO_ADAPT, NO_SUPPLY):
                 jobs.append(("drift", o, "small-step", "inverse-plus", opts, args))
     for o in ORIFICES:
         calibrated_lut(o, None, None, progress)  # once, before the workers need it
@@ -97,13 +101,13 @@ def report(out):
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("")
         lines += [f"### Drift at {o} mm (table from the nominal plant; small-step x3, SS RMSE after 20 pulses)", "",
-                  "| plant | adaptation on: SS RMSE | adaptation off: SS RMSE | on / nominal |", "|---|---|---|---|"]
+                  "| plant | all on: SS RMSE | adaptation off | supply compensation off | all on / nominal |",
+                  "|---|---|---|---|---|"]
         nominal = get_("drift", o, "small-step", "inverse-plus", ALL, None)["ss_rmse_kpa"]
-        no_adapt = ALL & ~dict(OPTION_NAMES)["adapt"]
         for label, args in DRIFTS:
-            on = get_("drift", o, "small-step", "inverse-plus", ALL, args)["ss_rmse_kpa"]
-            off = get_("drift", o, "small-step", "inverse-plus", no_adapt, args)["ss_rmse_kpa"]
-            lines.append(f"| {label} | {on:.2f} | {off:.2f} | {on / nominal:.2f} |")
+            on, off, nos = (get_("drift", o, "small-step", "inverse-plus", x, args)["ss_rmse_kpa"]
+                            for x in (ALL, NO_ADAPT, NO_SUPPLY))
+            lines.append(f"| {label} | {on:.2f} | {off:.2f} | {nos:.2f} | {on / nominal:.2f} |")
             if args:
                 checks.append((f"{o} mm {label}: SS within 10 % of nominal (or < 1 kPa)", on,
                                max(1.1 * nominal, 1.0), "<="))
@@ -135,6 +139,11 @@ FINDINGS = """## Why the misses miss
 - **Adaptation** moves the table only on clean, quiet-settled pulses; on small-step the plant
   relaxes for seconds, so few pulses qualify (a handful per 40 s) and its effect on these runs is
   within a few percent. The stiffer wall at 0.6 mm stays 11 % over the nominal SS RMSE.
+- **Supply compensation** lands single charges closer on a weak supply (tests/test_plus_plant.py:
+  at 70 kPa, 6-8 kPa charges from 30, 40 and 45 kPa land 1.6, 2.3, 2.6 kPa off without it and
+  0.4, 1.0, 0.1 kPa with it), yet in the small-step drift runs the SS RMSE with it off is a little
+  lower: there the SS RMSE is set by the steps below the dead zone and by relaxation, and longer
+  charges relax further.
 - **Residual correction** does not change these runs: after the learned settle the remaining
   errors are inside the table's resolution, where it correctly does nothing.
 """

@@ -1,0 +1,72 @@
+"""inverse-plus on the simulated rig: supply compensation, the evaluate options it brings."""
+
+import subprocess
+import sys
+
+import pytest
+
+from host.invert import build_blob
+from host.plans import make_plan, t_max_for
+from host.rig import SimRig
+from shared.controllers import config, make
+from shared.inverse_plus import SUPPLY
+from shared.lut import Lut
+from sim import metrics, signals
+from sim.evaluate import parse_opts
+from sim.plant import Plant
+from tests.targets import ROOT
+
+
+@pytest.fixture(scope="module")
+def nominal_blob():
+    # A quick fast-plan calibration of the nominal 0.9 mm plant (a small budget: seconds).
+    rig, t_max = SimRig(0.9), t_max_for(0.9)
+    plan, samples = make_plan("fast", t_max, budget=150), []
+    while (req := plan.next_request(samples)) is not None:
+        samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
+    blob, _ = build_blob(samples, t_max, {"plant": "paper-0.9", "supply_kpa": rig.info()["supply_kpa"]})
+    return blob
+
+
+def landing_error_kpa(blob, opts, p0, err):
+    # One pulse from a settled p0 on a plant whose supply fell to 70 kPa; |settled - target|.
+    plant = Plant(0.9, supply_kpa=70)
+    plant.reset(p0)
+    ctl = make("inverse-plus", config({"plus_opts": opts, "max_pa": 110000}), Lut(bytearray(blob)))
+    sensed, now = p0, 0
+    for k in range(4000):
+        ctl.supply_pa = int(plant.sensed_supply_kpa * 1000)
+        bits = ctl.update(now, int(sensed * 1000), int((p0 + err) * 1000))
+        sensed = plant.step(1e-3, bits == 1, bits == 2)
+        now += 1000
+        if k == 300:
+            assert ctl.pulses == 1
+    return abs(plant.true_kpa - (p0 + err))
+
+
+def test_supply_compensation_lands_charges_closer_on_a_weak_supply(nominal_blob):
+    cases = ((30, 6), (40, 6), (45, 8))
+    without = [landing_error_kpa(nominal_blob, 0, p0, e) for p0, e in cases]
+    with_comp = [landing_error_kpa(nominal_blob, SUPPLY, p0, e) for p0, e in cases]
+    assert sum(with_comp) < 0.6 * sum(without), (with_comp, without)
+
+
+def test_ss_after_pulses_and_repeat_by_hand():
+    sig = signals.repeat(signals.Signal("s", 2.0, 0.0, [(0.0, 2.0, 10.0)], fn=None), 2)
+    assert sig.duration_s == 4.0 and [s[:2] for s in sig.steps] == [(0.0, 2.0), (2.0, 4.0)]
+    t = [0.5, 1.5, 2.5, 3.5]
+    run = {"t": t, "ref": [10] * 4, "p": [0, 8, 8, 9], "charge": [1, 0, 1, 0], "discharge": [0, 0, 0, 0]}
+    # SS halves are t in [1, 2) and [3, 4): errors 2 and 1; after the 2nd opening (t = 2.5): only 1.
+    assert metrics.summary(run, sig)["ss_rmse_kpa"] == pytest.approx((2.5) ** 0.5)
+    assert metrics.summary(run, sig, ss_after_pulses=2)["ss_rmse_kpa"] == pytest.approx(1.0)
+
+
+def test_plus_opts_and_their_errors():
+    assert parse_opts("all") == 31 and parse_opts("none") == 0
+    assert parse_opts("track,economy") == 2 | 16 and parse_opts("-adapt") == 31 & ~4
+    for bad in ("fast", "track,-adapt"):
+        with pytest.raises(ValueError):
+            parse_opts(bad)
+    r = subprocess.run([sys.executable, "-m", "sim.evaluate", "--controller", "inverse-plus", "--signal",
+                        "small-step", "--plus-opts", "turbo"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 2 and "--plus-opts 'turbo'" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -73,11 +73,13 @@ class Channel:
         self.moved_pa = 0
         self.was_open = True  # leak watch: valves closed since closed_since; the rise is
         self.closed_since = 0  # measured over windows starting at window_at from window_pa
+        self.rested = False  # closed for _LEAK_QUIET_US
         self.window_at = 0
         self.window_pa = 0
         self.drain_run = 0  # windows in a row whose fall looked like a leak out, and the last fall
         self.last_fall = 0
-        self.ref_at = 0  # when the reference last changed
+        self.ref_at = 0  # when the reference last changed, and whether that is 10 s ago
+        self.steady = False
         self.refills = 0  # charge openings in a row since the reference has been steady ...
         self.refill_at = 0  # ... and when the first of them opened
         self.step_pa = 0  # the last sample-to-sample change, and a decaying count of spikes
@@ -190,11 +192,14 @@ class Channel:
         if self.out == CLOSED:
             if self.was_open:
                 self.was_open = False
+                self.rested = False
                 self.closed_since = now_us
                 self.window_at = now_us
                 self.window_pa = p
             if ticks_diff(now_us, self.window_at) >= _LEAK_WINDOW_US:
-                if ticks_diff(self.window_at, self.closed_since) < _LEAK_QUIET_US:
+                # rested latches: a tick difference is only valid up to 2**29 us (9 min)
+                self.rested = self.rested or ticks_diff(self.window_at, self.closed_since) >= _LEAK_QUIET_US
+                if not self.rested:
                     self.drain_run = 0  # the window began while the last pulse still relaxed
                     self.last_fall = 0
                 elif p - self.window_pa > _LEAK_PA:
@@ -226,10 +231,11 @@ class Channel:
 
     def _refill(self, now_us, bits):
         # The controller opens a valve on a reference that has long been steady.
-        if bits != CHARGE or ticks_diff(now_us, self.ref_at) < _REFILL_STEADY_US:
+        if bits != CHARGE or not self.steady:
             self.refills = 0
             return
-        if self.refills == 0 or ticks_diff(now_us, self.refill_at) > _REFILL_STEADY_US:
+        d = ticks_diff(now_us, self.refill_at)
+        if self.refills == 0 or d > _REFILL_STEADY_US or d < 0:
             self.refills = 0
             self.refill_at = now_us
         self.refills += 1
@@ -243,7 +249,10 @@ class Channel:
         self.p_pa = p
         if ref_pa != self.ref_pa:
             self.ref_at = now_us
+            self.steady = False
             self.refills = 0
+        elif not self.steady:
+            self.steady = ticks_diff(now_us, self.ref_at) >= _REFILL_STEADY_US  # latched: ticks wrap
         self.ref_pa = ref_pa
         self._watch(now_us, p)
         if p > self.cfg["max_pa"] and not self.faults & F_SENSOR:

@@ -35,6 +35,7 @@ JUMP_PA = const(500)  # a reference change this large within one tick is a step
 _BLOCK = const(50)  # settle detection: means over blocks of this many samples ...
 _QUIET_PA_S = const(150)  # ... that differ by less than this slope, _QUIET_BLOCKS times in a row,
 _QUIET_BLOCKS = const(4)  # mean "settled" (a turning point of the relaxation is quiet only briefly)
+_LONG_US = const(1 << 28)  # "long ago" (a time difference of ticks is only valid up to 2**29 us)
 _REST = const(0)
 _RELAX = const(1)
 
@@ -70,7 +71,8 @@ class InversePlus:
         self.clean = False  # the pulse under way is an undisturbed observation
         self.last_valve = 0  # valve of the last pulse since the last reference step
         self.pulse_valve = CHARGE  # valve of the pulse under observation
-        self.ended_at = 0  # tick the last pulse closed
+        self.waited = _LONG_US  # us since the last pulse closed (saturating: ticks wrap)
+        self.last_now = 0
         self.p0_pa = 0  # settled pressure the pulse started from
         self.on_units = 0  # its on-time in table units, before supply scaling
         self.ref_then = 0  # reference at the previous decision, for the slope
@@ -114,7 +116,7 @@ class InversePlus:
         # is due): learn how long a quiet one took, and adapt from a clean one.
         self.phase = _REST
         if quiet:
-            took = ticks_diff(now_us, self.ended_at)
+            took = self.waited
             self.settle_est_us += (took - self.settle_est_us) >> 2
         if self.clean and quiet and self.adapter is not None:
             self.adapter.observe(self.pulse_valve, self.p0_pa, self.on_units, self.mean_pa - self.p0_pa)
@@ -152,7 +154,7 @@ class InversePlus:
     def _closed(self, now_us):
         # A pulse just closed: watch its relaxation from here.
         self.phase = _RELAX
-        self.ended_at = now_us
+        self.waited = 0
         self.n = 0
         self.sum = 0
         self.has_prev = False
@@ -177,6 +179,12 @@ class InversePlus:
         return ref_pa + self.slope * (self.lead_us // 1000) // 1000
 
     def update(self, now_us, p_pa, ref_pa):
+        if self.primed:
+            dt = ticks_diff(now_us, self.last_now)
+            if dt > 0:
+                w = self.waited + dt
+                self.waited = w if w < _LONG_US else _LONG_US
+        self.last_now = now_us
         pulsing = self.timer.state == PULSE
         self.timer.update(now_us)
         if pulsing and self.timer.state != PULSE:
@@ -185,8 +193,7 @@ class InversePlus:
             self.clean = False  # a reading the limits refuse: no observation to learn from
         quiet = self._block(now_us, p_pa)
         if self.phase == _RELAX and not self.timer.state:
-            waited = ticks_diff(now_us, self.ended_at)
-            if quiet or waited >= 4 * self.lut.settle_us:
+            if quiet or self.waited >= 4 * self.lut.settle_us:
                 self._conclude(now_us, quiet)
         d = ref_pa - self.last_ref
         if self.opts & (ECONOMY | TRACK):
@@ -222,13 +229,12 @@ class InversePlus:
                 if moving:
                     self._retime(now_us, p_pa, self._aim(ref_pa, p_pa) - p_pa)
             else:
-                waited = ticks_diff(now_us, self.ended_at)
                 if moving:  # no waiting for the relaxation; with ECONOMY, a least dwell
-                    ready = not self.opts & ECONOMY or waited >= self.dwell_us
+                    ready = not self.opts & ECONOMY or self.waited >= self.dwell_us
                 elif self.opts & RESIDUAL:
-                    ready = self.phase == _REST or waited >= self.settle_est_us
+                    ready = self.phase == _REST or self.waited >= self.settle_est_us
                 else:
-                    ready = self.fresh or waited >= self.lut.settle_us
+                    ready = self.fresh or self.waited >= self.lut.settle_us
                 if ready:
                     self._fire(now_us, p_pa, self._aim(ref_pa, p_pa) - p_pa, False)
         return self.safety.limit(now_us, p_pa, self.timer.valve)

@@ -43,6 +43,15 @@ class World:
     def dither(self):
         return (self.t // 1000) % 3 - 1 if self.noise else 0
 
+    def advance(self, ms):
+        # ms at once (long holds): the same tank, stepped in one go.
+        if self.pins.get(self.charge_pin):
+            self.p += self.rate * ms
+        if self.pins.get(self.discharge_pin):
+            self.p = max(0, self.p - self.rate * ms)
+        self.p += self.leak * ms
+        self.t += 1000 * ms
+
     def advance_ms(self):
         if self.pins.get(self.charge_pin):
             self.p += self.rate

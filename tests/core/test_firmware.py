@@ -386,3 +386,20 @@ def test_a_noisy_reading_closes_the_valves():
         run_ms(board, world, 1)
     ok, _, f = reply(ask(board, world, serial, "READ 0"))
     assert f["fault"] == "noisy" and world.pins.get(2, 0) == 0 and world.pins.get(3, 0) == 0
+
+
+def test_leak_checks_still_work_after_a_long_hold():
+    # Ten minutes on one reference, resting: past 2**29 us, where a tick difference wraps.
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 hysteresis")
+    ask(board, world, serial, "SET 0 40000")
+    run_ms(board, world, 300)
+    for _ in range(6000):  # 600 s at a 100 ms tick
+        board.step(world.t)
+        world.advance(100)
+    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"
+    world.leak = -3
+    for _ in range(40):
+        board.step(world.t)
+        world.advance(100)
+    assert "drain" in reply(ask(board, world, serial, "READ 0"))[2]["fault"]

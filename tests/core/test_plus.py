@@ -244,3 +244,16 @@ def test_inverse_plus_allocates_nothing_even_while_adapting():
     ctl.update(0, plant.p, 20000)
     assert locked(loop) > 0 and outs
     assert ctl.adapter.updates > 0
+
+
+def test_a_long_rest_does_not_stall_tracking():
+    # Ten minutes at rest (past 2**29 us, where a tick difference wraps), then a ramp.
+    ctl = plus(ALL)
+    plant = Plant(20000)
+    now = 0
+    for _ in range(6000):
+        plant.step(ctl.update(now, plant.p, 20000))
+        now = ticks_add(now, 100000)
+    pulses = ctl.pulses
+    run(ctl, plant, lambda k: 20000 + 20 * k, 1000, now)
+    assert ctl.pulses > pulses + 2 and abs(40000 - plant.p) < 6000

@@ -34,20 +34,28 @@ class Sequence:
         self.refs = array.array("i", refs)
         self.loop = loop
         self.period_ms = times[-1] if loop else 0
-        self.started = 0
         self.k = 0  # index of the step in force (scratch, moves forward)
+        self.start(0)
 
     def start(self, now_us):
-        self.started = now_us
+        # Time is summed tick by tick, not taken as one difference from the start: a ticks
+        # difference is only valid up to 2**29 us (9 minutes), and sequences run for hours.
+        self.last = now_us
+        self.ms = 0  # into the sequence (into the period when looping)
+        self.us = 0  # and the microseconds not yet a whole ms
         self.k = 0
 
     def read(self, now_us):
-        ms = ticks_diff(now_us, self.started) // 1000
-        if self.loop and self.period_ms > 0:
-            ms = ms % self.period_ms
-            if ms < self.times[self.k]:
-                self.k = 0
+        d = ticks_diff(now_us, self.last)
+        self.last = now_us
         n = len(self.times)
-        while self.k + 1 < n and self.times[self.k + 1] <= ms:
+        if d > 0 and (self.loop or self.k + 1 < n):  # a finished sequence holds its last step
+            self.us += d
+            self.ms += self.us // 1000
+            self.us %= 1000
+            if self.loop and self.period_ms > 0 and self.ms >= self.period_ms:
+                self.ms %= self.period_ms
+                self.k = 0
+        while self.k + 1 < n and self.times[self.k + 1] <= self.ms:
             self.k += 1
         return self.refs[self.k]

@@ -403,3 +403,22 @@ def test_leak_checks_still_work_after_a_long_hold():
         board.step(world.t)
         world.advance(100)
     assert "drain" in reply(ask(board, world, serial, "READ 0"))[2]["fault"]
+
+
+def test_sequences_keep_time_for_hours():
+    from firmware.sequence import Sequence
+    from shared.compat import ticks_add
+
+    # Past 2**29 us a single ticks difference from the start would wrap; the sequence must not.
+    once = Sequence("0 1000\n600000 2000\n1500000 3000\n")
+    loop = Sequence("0 10\n7000 20\n9000 30\n", loop=True)  # a 9 s period
+    now = ticks_add(0, -5000000)
+    once.start(now)
+    loop.start(now)
+    seen = set()
+    for k in range(1, 20001):  # 2000 s at a 100 ms tick
+        now = ticks_add(now, 100000)
+        seen.add(once.read(now))
+        ms = (k * 100) % 9000
+        assert loop.read(now) == (10 if ms < 7000 else 20), (k, ms)
+    assert seen == {1000, 2000, 3000} and once.read(now) == 3000

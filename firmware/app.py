@@ -195,6 +195,7 @@ class Board:
         # One loop iteration: tick every channel, then serve the serial line.
         self.last_step = now_us
         faults = 0
+        valves = 0
         supply = 0
         if self.supply is not None:
             supply = self.supply.read()
@@ -205,9 +206,10 @@ class Board:
                     ch.faults |= F_SUPPLY  # no air to charge with, or no trustworthy reading of it
                 supply = 0
         for ch in self.channels:
-            ch.tick(now_us, ch.reference.read(now_us), supply)
+            valves |= ch.tick(now_us, ch.reference.read(now_us), supply)
             faults |= ch.faults
-        if ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
+        if not valves and ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
+            # Flash writes stall the loop: only with every valve closed, so no pulse runs long.
             self.persisted_at = now_us
             self._persist()
         if self.pump is not None and faults & (F_LEAK | F_OVER | F_STUCK):

@@ -422,3 +422,23 @@ def test_sequences_keep_time_for_hours():
         ms = (k * 100) % 9000
         assert loop.read(now) == (10 if ms < 7000 else 20), (k, ms)
     assert seen == {1000, 2000, 3000} and once.read(now) == 3000
+
+
+def test_adapted_tables_are_saved_only_with_the_valves_closed():
+    from firmware.app import PERSIST_US
+    from shared.compat import ticks_add
+
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 inverse-plus")
+    for k in range(14):
+        ask(board, world, serial, "SET 0 %d" % (26000 if k % 2 else 20000))
+        run_ms(board, world, 700)
+    assert board.channels[0].ctl.adapter.dirty >= 8
+    before = board.store.load("lut0.bin", Lut)[0]
+    ask(board, world, serial, "SET 0 45000")  # a long charge is open ...
+    assert world.pins.get(2) == 1
+    board.persisted_at = ticks_add(world.t, -PERSIST_US - 1)
+    run_ms(board, world, 1)
+    assert board.store.load("lut0.bin", Lut)[0] == before  # ... so nothing is written now
+    run_ms(board, world, 1500)  # closed again: the table goes to flash
+    assert board.store.load("lut0.bin", Lut)[0] != before

@@ -8,6 +8,7 @@
    with the oracle (the physical limit) on the step signals.
 3. results/TABLE.md puts the figures beside the paper's Table II; results/*.png are the
    response plots (Figs. 7-9) and the tables (Fig. 5).
+4. results/PLUS.md: inverse-plus against them, its ablation and its drift cases (sim.plus_report).
 """
 
 import json
@@ -260,6 +261,25 @@ def plot_responses(runs):
     return paths
 
 
+def plus_step():
+    """inverse-plus against the paper's controllers, ablation and drift: results/PLUS.md."""
+    from sim import plus_report
+
+    say("[4/5] inverse-plus: comparison, ablation and drift (sim.plus_report) ...")
+    done = [0]
+
+    def progress(msg):
+        done[0] += 1
+        if done[0] % 20 == 0:
+            say(f"      {msg.split(']')[0]}]")
+
+    lines = plus_report.report(plus_report.run_all(progress))
+    (RESULTS / "PLUS.md").write_text("\n".join(lines))
+    goals = [ln for ln in lines if ln.endswith("| yes |") or ln.endswith("| no |")]
+    held = sum(ln.endswith("| yes |") for ln in goals)
+    return f"inverse-plus: {held} of {len(goals)} of its issue's goals hold (results/PLUS.md says which and why)"
+
+
 def main():
     t0 = time.monotonic()
     RESULTS.mkdir(exist_ok=True)
@@ -267,8 +287,8 @@ def main():
     board = {}
     thread = threading.Thread(target=board_session, args=(board,), daemon=True)
     thread.start()
-    say("[1/4] virtual board: flashing and calibrating over serial (in the background) ...")
-    say("[2/4] calibrating the three orifices in-process (fast plan; cached in results/cache) ...")
+    say("[1/5] virtual board: flashing and calibrating over serial (in the background) ...")
+    say("[2/5] calibrating the three orifices in-process (fast plan; cached in results/cache) ...")
     with ProcessPoolExecutor(2) as pool:
         write_plant_report(pool.map(_characterize, ORIFICES))
         for d, blob in pool.map(_calibrate, ORIFICES):
@@ -276,7 +296,7 @@ def main():
             say(f"      {d} mm: table ready ({len(blob)} bytes)")
         jobs = [(d, s, c) for d in ORIFICES for s in SIGNALS for c in CONTROLLERS
                 if not (c == "oracle" and s == "dynamic")]
-        say(f"[3/4] running {len(jobs)} closed loops ...")
+        say(f"[3/5] running {len(jobs)} closed loops ...")
         results, runs = {}, {}
         for k, (job, res, run) in enumerate(pool.map(_run, jobs), 1):
             results[job], runs[job] = res, run
@@ -288,13 +308,15 @@ def main():
         plot_lut(Lut((RESULTS / "cache" / f"lut-{d:g}.bin").read_bytes()), RESULTS / f"lut-{d:g}.png",
                  f"paper-{d} mm (fast plan)")
     plot_responses(runs)
-    say("[4/4] waiting for the board session ...")
+    plus = plus_step()
+    say("[5/5] waiting for the board session ...")
     thread.join()
     lines = write_table(results, board)
     print()
     print("\n".join(lines))
-    say(f"\nwrote results/TABLE.md, results/PLANT.md, results/{{large-step,small-step,dynamic}}.png and results/lut-*.png "
-        f"in {time.monotonic() - t0:.0f} s")
+    say(plus)
+    say(f"\nwrote results/TABLE.md, results/PLUS.md, results/PLANT.md, results/{{large-step,small-step,dynamic}}.png "
+        f"and results/lut-*.png in {time.monotonic() - t0:.0f} s")
     return 0 if "error" not in board else 1
 
 

@@ -55,6 +55,7 @@ class Lut:
         return self._zone(t)
 
     def _locate_e(self, t, e):
+        # _locate's clamping along the error axis (kept apart: the hot path returns no tuple)
         de = t.de_pa
         v = e - t.e0_pa
         if v <= 0:

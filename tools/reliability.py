@@ -187,8 +187,9 @@ a tick or a few (goal <= 20 ms) and close the valves. A reading that freezes is 
 once a valve works (a working valve moves the reading at least a count a millisecond); with both
 valves closed, as in this scenario, a frozen reading cannot be told from a steady pressure so
 quickly, and 1.5 s of the very same count (a live sensor always shows noise) is the test: the
-goal of 20 ms is missed there, while nothing moves the air. A charge valve stuck open is caught as a reading that venting cannot move, vented, and
-the pump stopped: the pressure stays under the limit. A lost supply is seen on the receiver sensor
+goal of 20 ms is missed there, while nothing moves the air. A charge valve stuck open is caught
+as a reading that venting cannot move, vented, and the pump stopped: the pressure stays under
+the limit. A lost supply is seen on the receiver sensor
 (under `limits.supply_min_kpa`, once the receiver had filled after boot) and closes the valves. A
 leak to atmosphere that the controller keeps topping up shows as charge after charge on a
 reference steady for 10 s (three within 10 s); a leak with the valves resting shows as a fall

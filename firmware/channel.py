@@ -31,8 +31,8 @@ F_NOISY = const(512)  # the reading jumps up and back (or down and back) further
 FAULT_NAMES = (("over", F_OVER), ("sensor", F_SENSOR), ("stuck", F_STUCK), ("nolut", F_NOLUT), ("leak", F_LEAK),
                ("stall", F_STALL), ("frozen", F_FROZEN), ("drain", F_DRAIN), ("supply", F_SUPPLY),
                ("noisy", F_NOISY))
-_CLOSE = const(2 | 32 | 64 | 128 | 256 | 512)  # F_SENSOR STALL FROZEN DRAIN SUPPLY NOISY: both closed
-_VENT = const(4 | 16)  # F_STUCK F_LEAK: a valve stuck open or a leak-in cannot be closed off
+_CLOSE = const(F_SENSOR | F_STALL | F_FROZEN | F_DRAIN | F_SUPPLY | F_NOISY)  # hold: both closed
+_VENT = const(F_STUCK | F_LEAK)  # a valve stuck open or a leak-in cannot be closed off
 
 _STUCK_US = const(300000)  # a working valve open this long must move the reading ...
 _STUCK_PA = const(150)  # ... by this much

@@ -18,7 +18,7 @@ from shared.valves import CHARGE
 
 KERNEL = const(3)
 
-# why the last observation was not used (0 when it was)
+# why an observation was not used (observe() returns it; 0 when it was used)
 OUTSIDE = const(1)  # the change lies outside the table's error axis, or the on-time is 0
 NONMONO = const(2)  # the step would break monotonicity; undone
 
@@ -30,7 +30,6 @@ class Adapter:
         self.updates = 0  # observations that moved the table
         self.refused = 0
         self.dirty = 0  # updates since the table was last persisted
-        self.last = 0
         n = max(lut.infl.ne, lut.defl.ne)
         self.undo = array.array("H", [0] * (2 * n))  # the two rows a step touches
 
@@ -57,7 +56,6 @@ class Adapter:
         elif r < -self.max_step:
             r = -self.max_step
         r = r // 2 if r >= 0 else -((-r) // 2)
-        self.last = 0
         if r == 0:
             return 0
         dp = t.dp_pa
@@ -76,7 +74,6 @@ class Adapter:
 
     def _refuse(self, why):
         self.refused += 1
-        self.last = why
         return why
 
     def _step(self, t, row, w, jc, r, u):

@@ -39,7 +39,11 @@ def config(i2c):
     return cfg
 
 
-def scenario(kind):
+STEP_AT_S = FAULT_AT_S + 0.3  # the "then a step" variant: a new reference after the fault
+STEPPED = {"sensor-stuck": "the reading freezes at rest, then the reference steps to 45 kPa"}
+
+
+def scenario(kind, step=False):
     tmp = Path(tempfile.mkdtemp(prefix="pneu-rel-"))
     cfg_path = tmp / "config.json"
     cfg_path.write_text(json.dumps(config(kind.startswith("i2c"))))
@@ -47,7 +51,8 @@ def scenario(kind):
                              "--fault", kind, "--fault-at", str(FAULT_AT_S)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     port = proc.stdout.readline().split()[1]
-    res = {"fault": kind}
+    res = {"fault": kind + (", then a step" if step else "")}
+    t0_ms = FAULT_AT_S * 1000
     try:
         link = Link(port, timeout_s=10)
         link.request("SET 0 30000")
@@ -60,7 +65,10 @@ def scenario(kind):
                 break
             t, bits, v = int(f["t_ms"]), int(f["f0"]) & ~8, int(f["v0"])
             rows.append((t, int(f["p0"]), v, bits))
-            if detected is None and bits and t >= FAULT_AT_S * 1000 - 50:
+            if step and t >= STEP_AT_S * 1000 and t0_ms < STEP_AT_S * 1000:
+                link.request("SET 0 45000")  # detection counts from here: the frozen reading now matters
+                t0_ms = t
+            if detected is None and bits and t >= t0_ms - 50:
                 detected = t
             if detected is not None and after is None and t >= detected + 50:
                 after = v
@@ -77,7 +85,7 @@ def scenario(kind):
         else:
             read1 = link.request("READ 0")["fault"]
             read2 = link.request("READ 0")["fault"]
-            res.update(detected_ms=None if detected is None else detected - FAULT_AT_S * 1000,
+            res.update(detected_ms=None if detected is None else detected - t0_ms,
                        valves_after={0: "closed", 1: "charging", 2: "venting"}.get(after, "-"),
                        reported=read1, latched=read1 == read2 and read1 not in ("none", "nolut"))
         link.close()
@@ -89,6 +97,36 @@ def scenario(kind):
     peak = [ln for ln in err.splitlines() if "true peak" in ln]
     res["peak_kpa"] = float(peak[-1].split("true peak ")[1].split()[0]) if peak else None
     return res
+
+
+def quiet_runs(hours=1.0, levels_kpa=(0.0, 20.0, 40.0)):
+    """The longest run of identical readings a live sensor gives at rest (the 0.9 mm plant's noise)."""
+    from sim.plant import Plant
+
+    longest = {}
+    for p0 in levels_kpa:
+        plant, last, run, top = Plant(0.9), None, 0, 0
+        plant.reset(p0)
+        for _ in range(int(hours * 3.6e6)):
+            v = plant.step(1e-3, False, False)
+            run = run + 1 if v == last else 0
+            last, top = v, max(top, run)
+        longest[p0] = top + 1
+    return longest
+
+
+def frozen_figures():
+    from firmware.channel import _FROZEN_CLOSED, _FROZEN_OPEN
+
+    longest = quiet_runs()
+    runs = ", ".join(f"{n} at {p:g} kPa" for p, n in longest.items())
+    tripped = sum(n >= 20 for n in longest.values())
+    return ["## A frozen reading at rest (`python tools/reliability.py`, in-process)", "",
+            f"- A live sensor at rest, 1 hour of 1 ms readings on the 0.9 mm plant's noise (0.7 counts): the "
+            f"longest runs of identical readings are {runs}. A rest threshold of 20 readings (20 ms) would "
+            f"have tripped on this healthy sensor within the hour at {tripped} of {len(longest)} pressures; "
+            f"the firmware waits for {_FROZEN_CLOSED + 1} at rest and "
+            f"{_FROZEN_OPEN + 1} while a valve works (then every reading must move).", ""]
 
 
 def storage_figures():
@@ -186,8 +224,10 @@ READING = """Reading the table: sensor faults (open, short, NAK, diagnostic, noi
 a tick or a few (goal <= 20 ms) and close the valves. A reading that freezes is caught in 15 ms
 once a valve works (a working valve moves the reading at least a count a millisecond); with both
 valves closed, as in this scenario, a frozen reading cannot be told from a steady pressure so
-quickly, and 1.5 s of the very same count (a live sensor always shows noise) is the test: the
-goal of 20 ms is missed there, while nothing moves the air. A charge valve stuck open is caught
+quickly (see the runs below), and 1.5 s of the very same count is the test. The goal of 20 ms is
+missed there, while the frozen reading is still the true pressure; the row "then a step" shows the
+same fault caught within 20 ms of the reference moving, that is of the frozen reading starting
+to matter, with the valves closed before the pressure left the frozen value. A charge valve stuck open is caught
 as a reading that venting cannot move, vented, and the pump stopped: the pressure stays under
 the limit. A lost supply is seen on the receiver sensor
 (under `limits.supply_min_kpa`, once the receiver had filled after boot) and closes the valves. A
@@ -206,8 +246,9 @@ def main(argv=None):
     ap.add_argument("--only", nargs="*", choices=sorted(KINDS))
     args = ap.parse_args(argv)
     rows = []
-    for kind in args.only or KINDS:
-        r = scenario(kind)
+    for kind, step in [(k, False) for k in args.only or KINDS] + [(k, True) for k in STEPPED if k in (args.only or KINDS)]:
+        r = scenario(kind, step)
+        r["what"] = STEPPED[kind] if step else KINDS[kind]
         rows.append(r)
         print(json.dumps(r), flush=True)
     lines = ["# Reliability", "", "Produced by `python tools/reliability.py` (each row: `python -m sim.board --pty "
@@ -218,12 +259,12 @@ def main(argv=None):
              "|---|---|---|---|---|---|---|"]
     for r in rows:
         det = "not detected" if r.get("detected_ms") is None else f"{r['detected_ms']:.0f} ms"
-        lines.append(f"| {r['fault']} | {KINDS[r['fault']]} | {det} | {r.get('valves_after', '-')} | "
+        lines.append(f"| {r['fault']} | {r['what']} | {det} | {r.get('valves_after', '-')} | "
                      f"{r.get('reported', r.get('error', '-'))} | {'yes' if r.get('latched') else 'no'} | "
                      f"{'-' if r.get('peak_kpa') is None else '%.1f kPa' % r['peak_kpa']} |")
     lines += ["", READING, ""]
     if not args.only:
-        lines += storage_figures() + fuzz_figures() + config_figures() + soak_figures()
+        lines += frozen_figures() + storage_figures() + fuzz_figures() + config_figures() + soak_figures()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 

@@ -18,7 +18,9 @@ from shared.valves import CHARGE, DISCHARGE
 
 P_AXIS = (0, 2500, 23)  # p0, step, points: 0 .. 55 kPa
 E_AXIS = (0, 1375, 41)  # e0, step, points: 0 .. 55 kPa
-NEAR_PA = 7500  # a row further than this from every sample of an on-time has no data for it
+NEAR_PA = 2500  # an on-time's samples tell a row this close to one of them, or between two of
+SPAN_PA = 15000  # them this far apart; a row interpolates other on-times from its neighbours in
+FAR_PA = 7500  # on-time, and past its first or last takes the nearest samples up to this far
 UNREACHABLE_PA = 65535
 
 
@@ -80,13 +82,27 @@ def forward_grid(samples, valve, p_axis=P_AXIS):
     grid = np.full((len(rows), len(times)), np.nan)
     counts = np.zeros_like(grid)
     sign = 1.0 if valve == CHARGE else -1.0
+    told = np.zeros(grid.shape, bool)  # the on-time's samples tell this row (else only FAR_PA away)
     for k, t in enumerate(times):
         p, d = _merge(sorted((s.p_before_pa, sign * s.dp_pa) for s in own if s.on_us == t))
         near = np.min(np.abs(rows[:, None] - p[None, :]), axis=1)
         est = pchip(rows, p, d) if len(p) > 1 else np.full(len(rows), d[0])
-        ok = near <= NEAR_PA
+        told[:, k] = near <= NEAR_PA
+        if len(p) > 1:
+            hi = np.clip(np.searchsorted(p, rows), 1, len(p) - 1)
+            told[:, k] |= (rows >= p[0]) & (rows <= p[-1]) & (p[hi] - p[hi - 1] <= SPAN_PA)
+        ok = near <= FAR_PA
         grid[ok, k] = est[ok]
         counts[ok, k] = 1.0 / (1.0 + near[ok] / 1000.0)
+    # Between on-times that tell a row, interpolating along the row beats copying a sample from
+    # kilopascals away (dP moves fast with the start pressure); past them there is no better guess.
+    for g in range(len(rows)):
+        k = np.flatnonzero(told[g])
+        if len(k):
+            between = np.arange(k[0], k[-1] + 1)
+            drop = between[~told[g, between]]
+            grid[g, drop] = np.nan
+            counts[g, drop] = 0.0
     return times, grid, counts
 
 

@@ -24,6 +24,8 @@ from sim.plugin import PlantSpecError, add_plant_options, die, make_plant
 
 CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "pid-pwm", "oracle")
 CACHE = Path("results") / "cache"
+ROOT = Path(__file__).resolve().parent.parent
+CALIBRATION_CODE = ("host/plans.py", "host/invert.py", "host/rig.py", "shared/experiment.py", "shared/blob.py")
 DT_S = 1e-3
 
 
@@ -44,8 +46,12 @@ def bands_for(orifice, spec, args, override=None):
 
 
 def calibrated_lut(orifice, spec, args, log=None):
-    """A fast-plan calibration of this very plant, in-process, cached under results/cache."""
-    key = hashlib.sha1(json.dumps([orifice, spec, args or ""]).encode()).hexdigest()[:12]
+    """A fast-plan calibration of this very plant, in-process, cached under results/cache.
+
+    The key covers the calibration code as well as the plant, so a changed plan or inversion
+    never reuses an old table."""
+    code = b"".join((ROOT / f).read_bytes() for f in CALIBRATION_CODE)
+    key = hashlib.sha1(json.dumps([orifice, spec, args or ""]).encode() + code).hexdigest()[:12]
     path = CACHE / f"lut-{key}.bin"
     if path.exists():
         return path.read_bytes()

@@ -22,7 +22,7 @@ def calibrate(*args, timeout=900):
 @pytest.fixture(scope="module")
 def fast_0_9(tmp_path_factory):
     d = tmp_path_factory.mktemp("cal")
-    r = calibrate("--sim", "--orifice", "0.9", "--out", d / "lut.bin", "--json", "--quiet", "--holdout", "60",
+    r = calibrate("--sim", "--orifice", "0.9", "--out", d / "lut.bin", "--json", "--quiet", "--holdout", "200", "--seed", "7",
                   "--plot", d / "plots")
     assert r.returncode == 0, r.stderr
     return d, json.loads(r.stdout)
@@ -31,7 +31,7 @@ def fast_0_9(tmp_path_factory):
 def test_fast_calibration_meets_accuracy_goals(fast_0_9):
     _, summary = fast_0_9
     h = summary["holdout"]
-    assert h["n"] == 60
+    assert h["n"] == 200  # BENCHMARKS.md's held-out set (a p95 of fewer pulses is mostly noise)
     assert h["median_kpa"] <= 0.3, h
     assert h["p95_kpa"] <= 1.0, h
     assert summary["experiments"] > 100 and summary["rig_time_s"] > 100

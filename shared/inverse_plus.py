@@ -1,12 +1,17 @@
 # inverse-plus: the paper's inverse controller with five refinements, each one bit of `opts`
 # so that its effect can be measured alone (the ablation in BENCHMARKS.md).
 #   RESIDUAL  after a pulse, wait the settle time learned from the pulses so far (the time the
-#             pressure took to stop moving), not the calibration's fixed wait, then correct
-#             once more if the error exceeds the table's resolution at that pressure.
+#             pressure took to stop moving), not the calibration's fixed wait, or only until
+#             the relaxation's end can be extrapolated (1 s), then correct once more if the
+#             error exceeds the table's resolution at that pressure; every pulse aims from
+#             where the last one's relaxation ends, not from the reading still on its way.
 #   TRACK     on a moving reference (slope from the reference itself), aim lead_us ahead, where
 #             the reference will be when the pulse's effect lands; do not wait for relaxation
 #             between pulses, and let an open pulse's length follow the error every period.
-#   ADAPT     every undisturbed settled pulse updates the table in RAM (shared/adapt.py).
+#   ADAPT     every undisturbed pulse updates the table in RAM (shared/adapt.py) with its
+#             settled change: measured once it settles, or, since a wall relaxes for seconds
+#             and the next step often comes first, extrapolated 1 s after the pulse from three
+#             block means (Aitken's delta-squared: exact for one exponential decay).
 #   SUPPLY    charge on-times scaled by the flow at the calibration supply over the flow at
 #             the present one (shared/supply.py); set supply_pa before update(), 0 = unknown.
 #   ECONOMY   reference moves below JUMP_PA per tick are not steps (a chirp does not fire
@@ -35,6 +40,10 @@ JUMP_PA = const(500)  # a reference change this large within one tick is a step
 _BLOCK = const(50)  # settle detection: means over blocks of this many samples ...
 _QUIET_PA_S = const(150)  # ... that differ by less than this slope, _QUIET_BLOCKS times in a row,
 _QUIET_BLOCKS = const(4)  # mean "settled" (a turning point of the relaxation is quiet only briefly)
+_EARLY_AT = const(12)  # extrapolate from block means _EARLY_GAP blocks (0.2 s) apart, the first
+_EARLY_GAP = const(4)  # ending 0.6 s after the pulse: estimates from 1.0 s on
+_FLAT_PA = const(20)  # a relaxation moving less than this per gap is over
+_BIG_PA = const(30000)  # ... and one moving more is no relaxation (and d2 * d2 stays < 2**30)
 _LONG_US = const(1 << 28)  # "long ago" (a time difference of ticks is only valid up to 2**29 us)
 _REST = const(0)
 _RELAX = const(1)
@@ -85,6 +94,12 @@ class InversePlus:
         self.mean_pa = 0  # mean of the last full block
         self.calm = False
         self.quiet_run = 0
+        self.blocks = 0  # blocks since the last pulse closed, and two of their means
+        self.early0 = 0
+        self.early1 = 0
+        self.settled_pa = 0  # where the last pulse's relaxation ends (measured or extrapolated)
+        self.settled_ok = False  # ... known, and no pulse since
+        self.residual_due = False  # RESIDUAL has yet to look at the last pulse's outcome
 
     # -- settle detection, learning, adaptation ------------------------------------------------
     def _block(self, now_us, p_pa):
@@ -109,17 +124,47 @@ class InversePlus:
         self.sum = 0
         self.calm = not first and d <= 3 * thr
         self.quiet_run = self.quiet_run + 1 if not first and d <= thr else 0
+        if self.phase == _RELAX:
+            self.blocks += 1
+            k = self.blocks - _EARLY_AT
+            if k >= 0 and k % _EARLY_GAP == 0:
+                if k >= 2 * _EARLY_GAP and not self.timer.state:
+                    self._extrapolate(self.mean_pa)
+                self.early0 = self.early1
+                self.early1 = self.mean_pa
         return self.quiet_run >= _QUIET_BLOCKS
 
+    def _extrapolate(self, x2):
+        # From 1 s after the pulse, every 0.2 s: where its relaxation will end, if the last
+        # three means decay like one exponential (same direction, shrinking).
+        d1 = self.early1 - self.early0
+        d2 = x2 - self.early1
+        if d2 > _BIG_PA or d2 < -_BIG_PA:
+            return
+        if -_FLAT_PA <= d2 <= _FLAT_PA:
+            end = x2
+        elif (d1 > 0) == (d2 > 0) and 10 * (d2 if d2 > 0 else -d2) < 9 * (d1 if d1 > 0 else -d1):
+            end = x2 + d2 * d2 // (d1 - d2)
+        else:
+            return
+        self.settled_pa = end
+        self.settled_ok = True
+
     def _conclude(self, now_us, quiet):
-        # The pulse's relaxation is over (quiet), or as good as over (calm, when the next pulse
-        # is due): learn how long a quiet one took, and adapt from a clean one.
+        # The pulse's relaxation is over (quiet), or the next pulse is due: learn how long a
+        # quiet one took, and adapt from a clean one whose end is measured or extrapolated.
         self.phase = _REST
         if quiet:
             took = self.waited
             self.settle_est_us += (took - self.settle_est_us) >> 2
-        if self.clean and quiet and self.adapter is not None:
-            self.adapter.observe(self.pulse_valve, self.p0_pa, self.on_units, self.mean_pa - self.p0_pa)
+            self.settled_pa = self.mean_pa
+            self.settled_ok = True
+        if self.clean and self.settled_ok and self.adapter is not None:
+            dp = self.settled_pa - self.p0_pa
+            # Near the dead zone a pulse's change is the valve's opening, not what drifts: such
+            # pulses would move every longer cell of the row by their noise.
+            if (dp if dp > 0 else -dp) >= 2 * self.lut.resolution_pa(self.p0_pa, dp):
+                self.adapter.observe(self.pulse_valve, self.p0_pa, self.on_units, dp)
         self.clean = False
 
     # -- firing ---------------------------------------------------------------------------
@@ -132,11 +177,13 @@ class InversePlus:
         if self.opts & ECONOMY and not step and self.last_valve and valve != self.last_valve:
             if (err if err > 0 else -err) < 2 * lut.resolution_pa(p_pa, err):
                 return False  # undoing an overshoot this small would only start a see-saw
-        self.on_units = on_us // lut.unit_us
         if self.phase == _RELAX and not self.timer.state:
-            self._conclude(now_us, False)
-        self.clean = self.phase == _REST and not self.timer.state and self.calm
+            self._conclude(now_us, False)  # the last pulse's observation, before this one's
+        self.on_units = on_us // lut.unit_us
+        # Clean: it starts where the last relaxation is known to end, or from a calm rest.
+        self.clean = not self.timer.state and (self.settled_ok or (self.phase == _REST and self.calm))
         self.p0_pa = self.mean_pa
+        self.settled_ok = False
         self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
         self.pulse_valve = valve
         self.last_valve = valve
@@ -160,6 +207,8 @@ class InversePlus:
         self.has_prev = False
         self.calm = False
         self.quiet_run = 0
+        self.blocks = 0
+        self.residual_due = True
 
     def _retime(self, now_us, p_pa, err):
         # A moving reference: the open pulse's length follows the error (it closes as soon
@@ -172,6 +221,13 @@ class InversePlus:
             self._closed(now_us)
         else:
             self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
+
+    def _base(self, p_pa):
+        # The pressure a new pulse starts from: with RESIDUAL, where the last pulse's relaxation
+        # is known to end (the table's rows are settled pressures), else the reading.
+        if self.opts & RESIDUAL and self.settled_ok and not self.timer.state:
+            return self.settled_pa
+        return p_pa
 
     def _aim(self, ref_pa, p_pa):
         if not self.opts & TRACK:
@@ -232,9 +288,15 @@ class InversePlus:
                 if moving:  # no waiting for the relaxation; with ECONOMY, a least dwell
                     ready = not self.opts & ECONOMY or self.waited >= self.dwell_us
                 elif self.opts & RESIDUAL:
-                    ready = self.phase == _REST or self.waited >= self.settle_est_us
+                    # one look per pulse, as soon as its end is known: later ones would chase the
+                    # relaxation's tail with pulses whose own relaxation outlasts the step
+                    ready = self.residual_due and (self.phase == _REST or self.settled_ok
+                                                   or self.waited >= self.settle_est_us)
+                    if ready:
+                        self.residual_due = False
                 else:
                     ready = self.fresh or self.waited >= self.lut.settle_us
                 if ready:
-                    self._fire(now_us, p_pa, self._aim(ref_pa, p_pa) - p_pa, False)
+                    base = p_pa if moving else self._base(p_pa)
+                    self._fire(now_us, base, self._aim(ref_pa, base) - base, False)
         return self.safety.limit(now_us, p_pa, self.timer.valve)

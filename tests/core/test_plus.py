@@ -28,6 +28,26 @@ class Plant:
             self.p -= self.rate
 
 
+class RelaxingPlant(Plant):
+    # A third of what a pulse adds relaxes away afterwards, exponentially (tau 0.5 s), as a
+    # wall that stretches after the gas has come in.
+    def __init__(self, p_pa, strength_pct=100):
+        Plant.__init__(self, p_pa, strength_pct)
+        self.excess = 0  # the part still to relax, Pa x 1000
+
+    def step(self, out):
+        if out == CHARGE or out == DISCHARGE:
+            d = self.rate * 3 // 2 if out == CHARGE else -(self.rate * 3 // 2)
+            self.p += d
+            self.excess += d * 1000 // 3
+        gone = self.excess // 500
+        self.excess -= gone
+        self.p -= gone // 1000
+
+    def settled(self):
+        return self.p - self.excess // 1000
+
+
 def run(ctl, plant, ref_of, ticks, start=0):
     # Closed loop at 1 ms; ref_of(k) gives the reference at tick k.  Returns the outputs.
     outs = []
@@ -72,6 +92,29 @@ def test_residual_learns_a_settle_time_shorter_than_the_calibrations():
     # The follow-ups came before the calibration's wait would have allowed them.
     assert ctl.pulses >= 5
     assert 28000 + 8000 - plant.p < 2 * lut.resolution_pa(plant.p, 1)
+
+
+def test_a_relaxation_is_extrapolated_to_its_end_after_a_second():
+    ctl = plus(RESIDUAL)
+    plant = RelaxingPlant(20000)
+    run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 100)
+    assert ctl.pulses == 1 and not ctl.settled_ok
+    k = 0
+    while not ctl.settled_ok and k < 2000:
+        run(ctl, plant, lambda k: 26000, 1, 1000 * (100 + k))
+        k += 1
+    assert 900 <= k <= 1000  # 1 s after the pulse closed, its relaxation still well under way ...
+    assert abs(plant.p - plant.settled()) > 300, (plant.p, plant.settled())
+    assert abs(ctl.settled_pa - plant.settled()) < 100, (ctl.settled_pa, plant.settled())  # ... and its end known
+
+
+def test_adaptation_learns_from_pulses_that_never_settle_before_the_next_step():
+    ctl = plus(ALL & ~TRACK)
+    plant = RelaxingPlant(20000, 70)
+    refs = (20000, 28000, 20000, 30000, 24000, 32000)
+    run(ctl, plant, lambda k: refs[(k // 2000) % 6], 18000)  # a step every 2 s: none settles
+    assert ctl.adapter.updates >= 4
+    assert ctl.lut.on_time_us(20000, 6000) > Lut(synthetic_blob()).on_time_us(20000, 6000)
 
 
 def test_track_does_not_wait_for_relaxation_on_a_ramp():

@@ -167,7 +167,7 @@ def main(argv=None):
         hbar = Progress("held-out check", args.quiet)
         cap = None if args.holdout_max_ms is None else int(args.holdout_max_ms * 1000)
         results = holdout.run(rig, lut, args.holdout, args.seed,
-                              progress=lambda d, n: hbar.show(d, n - d, 0.0), t_max_us=cap)
+                              progress=lambda d, n, rig: hbar.show(d, n - d, rig), t_max_us=cap)
         hbar.end()
         summary["holdout"] = holdout.summary_kpa(results)
     if args.plot:

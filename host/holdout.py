@@ -29,10 +29,13 @@ def predicted_dp(lut, p_pa, valve, on_us, e_max=60000):
 def run(rig, lut, n, seed=0, t_min_us=20000, progress=None, t_max_us=None):
     """Fire n random pulses (seeded); return a list of (sample, predicted_pa, error_pa).
 
+    progress(done, n, rig_s), when given, follows the pulses and the rig time they take.
+
     On-times are uniform from t_min_us to what the table says reaches 55 kPa up or 90 % of the
     way down, capped at t_max_us when given (to compare tables on a common range)."""
     rng = random.Random(seed)
     out = []
+    rig_s = 0.0
     while len(out) < n:
         valve = rng.choice((CHARGE, DISCHARGE))
         p0 = rng.uniform(5000 if valve == DISCHARGE else 0, 50000)
@@ -44,11 +47,12 @@ def run(rig, lut, n, seed=0, t_min_us=20000, progress=None, t_max_us=None):
             continue
         on_us = int(rng.uniform(t_min_us, t_reach))
         s = rig.experiment(valve, on_us, int(p0))
+        rig_s += s.rig_ms / 1000.0
         pred = predicted_dp(lut, s.p_before_pa, valve, on_us)
         if pred is not None:
             out.append((s, pred, s.dp_pa - pred))
         if progress:
-            progress(len(out), n)
+            progress(len(out), n, rig_s)
     return out
 
 

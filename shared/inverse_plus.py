@@ -100,6 +100,7 @@ class InversePlus:
         self.settled_pa = 0  # where the last pulse's relaxation ends (measured or extrapolated)
         self.settled_ok = False  # ... known, and no pulse since
         self.residual_due = False  # RESIDUAL has yet to look at the last pulse's outcome
+        self.look_ref = 0  # the reference when RESIDUAL last looked
 
     # -- settle detection, learning, adaptation ------------------------------------------------
     def _block(self, now_us, p_pa):
@@ -224,10 +225,15 @@ class InversePlus:
 
     def _base(self, p_pa):
         # The pressure a new pulse starts from: with RESIDUAL, where the last pulse's relaxation
-        # is known to end (the table's rows are settled pressures), else the reading.
-        if self.opts & RESIDUAL and self.settled_ok and not self.timer.state:
+        # is known to end while it is under way (the table's rows are settled pressures), else
+        # the reading (at rest it is the settled pressure, and it follows a leak).
+        if self.opts & RESIDUAL and self.settled_ok and self.phase == _RELAX and not self.timer.state:
             return self.settled_pa
         return p_pa
+
+    def _far(self, p_pa, ref_pa):
+        err = ref_pa - p_pa
+        return (err if err > 0 else -err) >= 2 * self.lut.resolution_pa(p_pa, err)
 
     def _aim(self, ref_pa, p_pa):
         if not self.opts & TRACK:
@@ -264,6 +270,7 @@ class InversePlus:
         if step:
             self.slope = 0
             self.ref_then = ref_pa
+            self.look_ref = ref_pa
             self.last_valve = 0
             self.next_decision = ticks_add(now_us, self.period_us)
             was = self.timer.state == PULSE
@@ -288,12 +295,17 @@ class InversePlus:
                 if moving:  # no waiting for the relaxation; with ECONOMY, a least dwell
                     ready = not self.opts & ECONOMY or self.waited >= self.dwell_us
                 elif self.opts & RESIDUAL:
-                    # one look per pulse, as soon as its end is known: later ones would chase the
-                    # relaxation's tail with pulses whose own relaxation outlasts the step
-                    ready = self.residual_due and (self.phase == _REST or self.settled_ok
-                                                   or self.waited >= self.settle_est_us)
-                    if ready:
+                    # One look per pulse, as soon as its end is known; after that, at rest, only
+                    # for a reference that moved or an error twice the resolution (a leak).
+                    # Looking again and again would chase the relaxation's tail with pulses
+                    # whose own relaxation outlasts the step.
+                    if self.residual_due and (self.phase == _REST or self.settled_ok
+                                              or self.waited >= self.settle_est_us):
                         self.residual_due = False
+                        ready = True
+                    else:
+                        ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(p_pa, ref_pa))
+                    self.look_ref = ref_pa
                 else:
                     ready = self.fresh or self.waited >= self.lut.settle_us
                 if ready:

@@ -117,6 +117,22 @@ def test_adaptation_learns_from_pulses_that_never_settle_before_the_next_step():
     assert ctl.lut.on_time_us(20000, 6000) > Lut(synthetic_blob()).on_time_us(20000, 6000)
 
 
+def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():
+    # A reference too slow to be a step or a ramp is still followed; a pressure that leaks
+    # away under a constant reference is topped up once the error is twice the resolution.
+    ctl = plus(ALL)
+    plant = Plant(20000)
+    run(ctl, plant, lambda k: 20000 + k // 40, 40000)  # 25 Pa/s for 40 s
+    assert abs(plant.p - 21000) < 2 * ctl.lut.resolution_pa(21000, 1), plant.p
+    before, worst = ctl.pulses, 0
+    for k in range(120000):  # 2 minutes of a 50 Pa/s leak with the reference held
+        if k % 20 == 0:
+            plant.p -= 1
+        run(ctl, plant, lambda k: 21000, 1, 1000 * (40000 + k))
+        worst = max(worst, 21000 - plant.p)
+    assert ctl.pulses > before + 1 and worst <= 2 * ctl.lut.resolution_pa(21000, 1) + 100, worst
+
+
 def test_track_does_not_wait_for_relaxation_on_a_ramp():
     def ramp(k):
         return 20000 + 20 * k  # 20 kPa/s

@@ -3,15 +3,17 @@
 #   RESIDUAL  after a pulse, wait the settle time learned from the pulses so far (the time the
 #             pressure took to stop moving), not the calibration's fixed wait, or only until
 #             the relaxation's end can be extrapolated (1 s), then correct once more if the
-#             error exceeds the table's resolution at that pressure; every pulse aims from
-#             where the last one's relaxation ends, not from the reading still on its way.
+#             error exceeds the table's resolution at that pressure, aiming from where the
+#             last pulse's relaxation ends, not from the reading still on its way.  At rest it
+#             follows a creeping reference and tops up a leak (twice the resolution).
 #   TRACK     on a moving reference (slope from the reference itself), aim lead_us ahead, where
 #             the reference will be when the pulse's effect lands; do not wait for relaxation
 #             between pulses, and let an open pulse's length follow the error every period.
 #   ADAPT     every undisturbed pulse updates the table in RAM (shared/adapt.py) with its
 #             settled change: measured once it settles, or, since a wall relaxes for seconds
 #             and the next step often comes first, extrapolated 1 s after the pulse from three
-#             block means (Aitken's delta-squared: exact for one exponential decay).
+#             block means (Aitken's delta-squared: exact for one exponential decay); not
+#             from changes within twice the dead zone (those are the valve's opening).
 #   SUPPLY    charge on-times scaled by the flow at the calibration supply over the flow at
 #             the present one (shared/supply.py); set supply_pa before update(), 0 = unknown.
 #   ECONOMY   reference moves below JUMP_PA per tick are not steps (a chirp does not fire

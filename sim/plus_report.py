@@ -136,16 +136,24 @@ FINDINGS = """## Why the misses miss
   beats inverse's RMSE with 788 openings (goal 596); at 0.6 mm it meets the switch goal (778 of
   794) at 1.45 kPa against inverse's 1.31. The ablation rows show the trade: without ECONOMY the
   RMSE is lower and the openings double.
-- **Adaptation** moves the table only on clean, quiet-settled pulses; on small-step the plant
-  relaxes for seconds, so few pulses qualify (a handful per 40 s) and its effect on these runs is
-  within a few percent. The stiffer wall at 0.6 mm stays 11 % over the nominal SS RMSE.
+- **Adaptation** learns from every clean pulse. A wall relaxes for seconds and the next step
+  usually comes first, so a pulse's settled end is extrapolated 1 s after it (Aitken's
+  delta-squared over three block means 0.2 s apart, within 0.1 kPa of the end on this plant) when
+  it has not settled by then: about one observation per 2 s step. The drift tables show it
+  bringing the stiffer wall at 0.6 mm back to the nominal SS RMSE (adaptation off stays over the
+  10 % bound); elsewhere the nominal table is already as good as these signals allow, and
+  adaptation keeps it there. Pulses whose change is within twice the dead zone do not adapt: their
+  change is the valve's opening, and learning from it moved every longer cell of the row.
 - **Supply compensation** lands single charges closer on a weak supply (tests/test_plus_plant.py:
   at 70 kPa, 6-8 kPa charges from 30, 40 and 45 kPa land 1.6, 2.3, 2.6 kPa off without it and
-  0.4, 1.0, 0.1 kPa with it), yet in the small-step drift runs the SS RMSE with it off is a little
-  lower: there the SS RMSE is set by the steps below the dead zone and by relaxation, and longer
-  charges relax further.
-- **Residual correction** does not change these runs: after the learned settle the remaining
-  errors are inside the table's resolution, where it correctly does nothing.
+  0.4, 1.0, 0.1 kPa with it); in the small-step drift runs it is worth little either way (its
+  column), since there the SS RMSE is set by the steps below the dead zone and by relaxation.
+- **Residual correction** looks once per pulse, as soon as its end is known (extrapolated or
+  settled), and aims from that end rather than from the reading still on its way; on these runs
+  the remaining errors are then inside the table's resolution, where it correctly does nothing.
+  At rest it still follows a reference that creeps too slowly to be a step and tops up a leak
+  (tests/core/test_plus.py); looking again and again instead chased the relaxation's tail with
+  pulses whose own relaxation outlasted the step.
 """
 
 

@@ -305,6 +305,22 @@ def test_inverse_plus_allocates_nothing_even_while_adapting():
     assert ctl.adapter.updates > 0
 
 
+def test_extrapolating_relaxations_allocates_nothing():
+    ctl = plus(ALL)
+    plant = RelaxingPlant(20000, 70)
+    refs = (20000, 28000, 20000, 30000)
+
+    def loop():
+        now = 0
+        for k in range(12000):
+            plant.step(ctl.update(now, plant.p, refs[(k // 2000) % 4]))
+            now = ticks_add(now, TICK)
+        return 1
+
+    ctl.update(0, plant.p, 20000)
+    assert locked(loop) and ctl.adapter.updates > 0  # ends extrapolated and learned from, in the lock
+
+
 def test_a_long_rest_does_not_stall_tracking():
     # Ten minutes at rest (past 2**29 us, where a tick difference wraps), then a ramp.
     ctl = plus(ALL)

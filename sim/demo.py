@@ -197,7 +197,10 @@ def write_table(results, board):
                          f"{c['experiments']} experiments ({c['rig_time_s']:.0f} s of rig time; held-out median "
                          f"{h.get('median_kpa', float('nan')):.2f} kPa, p95 {h.get('p95_kpa', float('nan')):.2f} kPa), "
                          f"given the table, and stepped from 5 to {st['target_kpa']:.0f} kPa: it settled at "
-                         f"{fmt(st['final_kpa'])} kPa with {st['pulses']} pulse(s). Wall time {board['wall_s']:.0f} s.")
+                         f"{fmt(st['final_kpa'])} kPa with {st['pulses']} pulse(s). Wall time {board['wall_s']:.0f} s. "
+                         f"This is a quick plan (a third of the full one, {h.get('n', 0)} held-out pulses): its "
+                         "table is coarse at long pulses, and the held-out p95 shows it; the full plan's figures "
+                         "are in BENCHMARKS.md.")
         lines.append("")
     (RESULTS / "TABLE.md").write_text("\n".join(lines) + "\n")
     return lines

@@ -129,13 +129,20 @@ FINDINGS = """## Why the misses miss
   0.6 mm). inverse-plus keeps the one-pulse-per-step economy and lands where the oracle does
   (RMSE within 1.1x the oracle, SS RMSE like the oracle); beating hysteresis' RMSE there takes
   hysteresis' switch count.
-- **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** The paper's inverse
-  re-aims at every reference change (2204 / 3006 openings); every pulse's transient is the
-  minimum pulse's, so the sawtooth between pulses sets the RMSE. inverse-plus trades: ECONOMY's
-  dwell (60 ms) cuts the openings 3-4x, TRACK's lead (35 ms) wins back accuracy. At 0.9 mm it
-  beats inverse's RMSE with 788 openings (goal 596); at 0.6 mm it meets the switch goal (778 of
-  794) at 1.45 kPa against inverse's 1.31. The ablation rows show the trade: without ECONOMY the
-  RMSE is lower and the openings double.
+- **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** The chirp moves the
+  reference 4950 kPa in all (55 cycles of +-22.5 kPa). A 0.9 mm valve fills at up to 720 kPa/s
+  against the chirp's 141 kPa/s peak, so each opening moves the pressure in a jump. A pressure
+  that zigzags around the reference in N equal jumps has RMSE = 4950 / (N sqrt 12): 2.40 kPa at
+  the goal's 596 openings; even jumps sized optimally along the chirp (in proportion to the
+  cube root of its slope) leave 2.17 kPa, above inverse's 2.04. A lead/dwell grid (lead 35-70 ms,
+  dwell 60-120 ms) lies on RMSE x openings = 1420-1560 kPa, on the equal-jump curve, so at 0.9
+  mm the two goals exclude each other; inverse-plus takes the RMSE goal (1.98 with 788 openings,
+  inverse 2204). At 0.6 mm the slower valve can follow part of a rise with one opening, and inverse-plus
+  meets the switch goal (778 of 794) at 1.45 kPa against inverse's 1.31 (3006 openings); the
+  grid's nearest point to both is 1.34 kPa with 874 openings (lead 28 ms, dwell 50 ms): the
+  decisions come every 10 ms, so the openings step from ~870 to ~775 between dwells of 50 and
+  55 ms and nothing lies between. The ablation rows show the trade: without ECONOMY the RMSE is
+  lower and the openings double.
 - **Adaptation** learns from every clean pulse. A wall relaxes for seconds and the next step
   usually comes first, so a pulse's settled end is extrapolated 1 s after it (Aitken's
   delta-squared over three block means 0.2 s apart, within 0.1 kPa of the end on this plant) when

@@ -166,7 +166,7 @@ class InversePlus:
             dp = self.settled_pa - self.p0_pa
             # Near the dead zone a pulse's change is the valve's opening, not what drifts: such
             # pulses would move every longer cell of the row by their noise.
-            if (dp if dp > 0 else -dp) >= 2 * self.lut.resolution_pa(self.p0_pa, dp):
+            if self._far(self.p0_pa, dp):
                 self.adapter.observe(self.pulse_valve, self.p0_pa, self.on_units, dp)
         self.clean = False
 
@@ -178,12 +178,14 @@ class InversePlus:
             return False
         valve = CHARGE if err > 0 else DISCHARGE
         if self.opts & ECONOMY and not step and self.last_valve and valve != self.last_valve:
-            if (err if err > 0 else -err) < 2 * lut.resolution_pa(p_pa, err):
+            if not self._far(p_pa, err):
                 return False  # undoing an overshoot this small would only start a see-saw
         if self.phase == _RELAX and not self.timer.state:
             self._conclude(now_us, False)  # the last pulse's observation, before this one's
         self.on_units = on_us // lut.unit_us
-        # Clean: it starts where the last relaxation is known to end, or from a calm rest.
+        # Clean: fired once the last relaxation's end is known (as a calibration pulse fires once
+        # the last one settled), or from a calm rest; its change counts from the reading, as the
+        # table's do.
         self.clean = not self.timer.state and (self.settled_ok or (self.phase == _REST and self.calm))
         self.p0_pa = self.mean_pa
         self.settled_ok = False
@@ -233,8 +235,8 @@ class InversePlus:
             return self.settled_pa
         return p_pa
 
-    def _far(self, p_pa, ref_pa):
-        err = ref_pa - p_pa
+    def _far(self, p_pa, err):
+        # An error (or change) of at least twice the table's resolution at p_pa.
         return (err if err > 0 else -err) >= 2 * self.lut.resolution_pa(p_pa, err)
 
     def _aim(self, ref_pa, p_pa):
@@ -306,7 +308,7 @@ class InversePlus:
                         self.residual_due = False
                         ready = True
                     else:
-                        ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(p_pa, ref_pa))
+                        ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(p_pa, ref_pa - p_pa))
                     self.look_ref = ref_pa
                 else:
                     ready = self.fresh or self.waited >= self.lut.settle_us

@@ -1,7 +1,10 @@
 """Invert calibration samples into the two uniform tables of the LUT blob (paper Sec. III-B).
 
 For each valve and on-time, the settled changes measured at scattered initial pressures are
-interpolated onto the uniform pressure rows.  Along each row, dP(t_on) is made monotone by
+interpolated onto the uniform pressure rows that they bracket or lie close to; between such
+on-times a row is left to interpolate along on-time (the change moves fast with the start
+pressure, so copying a sample from kilopascals away is worse), and only past them does it take
+the nearest samples up to FAR_PA away.  Along each row, dP(t_on) is made monotone by
 isotonic regression (pool-adjacent-violators), then inverted onto the uniform error axis by
 linear interpolation.  The change of the shortest on-time is the row's dead zone; errors below
 it keep the shortest on-time in the cells (the lookup returns 0 there).  Beyond the largest

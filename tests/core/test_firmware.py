@@ -282,6 +282,15 @@ def test_inverse_plus_adapts_and_the_board_saves_the_table_atomically():
     assert ch.adapted_blob(8) is None  # nothing new since
 
 
+def fault_after(controller, ref_pa, ms):
+    # A fresh board holding ref_pa with this controller for ms: the fault READ then reports.
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 " + controller)
+    ask(board, world, serial, "SET 0 %d" % ref_pa)
+    run_ms(board, world, ms)
+    return reply(ask(board, world, serial, "READ 0"))[2]["fault"]
+
+
 def test_a_frozen_reading_closes_the_valves():
     # Valves closed: 1.5 s of identical readings; a working valve: 15 ms.
     for ref, limit_ms in ((0, 1500), (40000, 15)):
@@ -294,10 +303,7 @@ def test_a_frozen_reading_closes_the_valves():
         ok, _, f = reply(ask(board, world, serial, "READ 0"))
         assert "frozen" in f["fault"] and world.pins.get(2, 0) == 0 and world.pins.get(3, 0) == 0, (ref, f)
     # A live reading at rest for as long is no fault.
-    board, world, serial = boot(CONFIG, synthetic_blob())
-    ask(board, world, serial, "CTRL 0 off")
-    run_ms(board, world, 3000)
-    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"
+    assert fault_after("off", 0, 3000) == "none"
 
 
 def test_a_leak_to_atmosphere_closes_the_valves():
@@ -369,11 +375,7 @@ def test_a_leak_the_controller_keeps_topping_up_is_caught_too():
     run_ms(board, world, 4000)
     assert "drain" in reply(ask(board, world, serial, "READ 0"))[2]["fault"]
     # Without the hole, 15 s on the same reference raise nothing.
-    board, world, serial = boot(CONFIG, synthetic_blob())
-    ask(board, world, serial, "CTRL 0 hysteresis")
-    ask(board, world, serial, "SET 0 40000")
-    run_ms(board, world, 15000)
-    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"
+    assert fault_after("hysteresis", 40000, 15000) == "none"
 
 
 def test_a_noisy_reading_closes_the_valves():

@@ -48,8 +48,11 @@ _REFILL_STEADY_US = const(10000000)  # the reference constant this long, then _R
 _REFILL_N = const(3)  # with no discharge between, all within _REFILL_STEADY_US, mean the air keeps
 #                       leaking out between the controller's top-ups (a hole it is compensating)
 _SPIKE_PA = const(1500)  # one sample's step beyond any valve's reach in 1 ms (0.9 mm: ~0.7 kPa)
-_FROZEN_OPEN = const(15)  # identical readings in a row while a valve works (>= 1 count a ms) ...
-_FROZEN_CLOSED = const(1500)  # ... or with both closed, mean the sensor froze
+_FROZEN_OPEN = const(12)  # identical readings in a row since a valve began to work (after its ~6 ms
+#                           to open, >= 1 count a ms) ...
+_FROZEN_RUN = const(40)  # ... or a valve set to work on a reading this long unchanged (beyond what
+#                         a live sensor shows in a year at rest: an hour has runs of 22) ...
+_FROZEN_CLOSED = const(1500)  # ... or at all, mean the sensor froze
 
 class Channel:
     def __init__(self, index, charge, discharge, sensor, cfg, lut=None, lut_error=None):
@@ -84,7 +87,8 @@ class Channel:
         self.refill_at = 0  # ... and when the first of them opened
         self.step_pa = 0  # the last sample-to-sample change, and a decaying count of spikes
         self.spikes = 0
-        self.same = 0  # readings in a row identical to last_p
+        self.same = 0  # readings in a row identical to last_p, and how many of them with a valve working
+        self.same_working = 0
         self.last_p = -1
         self.exp_done = False  # an experiment finished and its reply is owed
         self.set_controller(cfg.get("controller", "off"))
@@ -130,6 +134,7 @@ class Channel:
         self.faults &= F_NOLUT if self.lut is None else 0  # no table is no fault one can clear
         self.moved_pa = self.p_pa
         self.same = 0
+        self.same_working = 0
         self.spikes = 0
 
     def fault_text(self):
@@ -181,13 +186,17 @@ class Channel:
         elif self.spikes:
             self.spikes -= 1
         self.step_pa = d1
+        working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.cfg["max_pa"] // 2)
         if p == self.last_p:
             self.same += 1
+            # counted apart from the valve's start: a quiet run at rest (a live sensor's noise
+            # gives ~10 repeats a minute) must not carry into the valve's first milliseconds
+            self.same_working = self.same_working + 1 if working else 0
         else:
             self.same = 0
+            self.same_working = 0
             self.last_p = p
-        working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.cfg["max_pa"] // 2)
-        if self.same >= (_FROZEN_OPEN if working else _FROZEN_CLOSED):
+        if self.same_working >= _FROZEN_OPEN or self.same >= _FROZEN_CLOSED or (working and self.same >= _FROZEN_RUN):
             self.faults |= F_FROZEN
         if self.out == CLOSED:
             if self.was_open:

@@ -53,6 +53,7 @@ def scenario(kind, step=False):
     port = proc.stdout.readline().split()[1]
     res = {"fault": kind + (", then a step" if step else "")}
     t0_ms = FAULT_AT_S * 1000
+    stepped = False
     try:
         link = Link(port, timeout_s=10)
         link.request("SET 0 30000")
@@ -65,10 +66,13 @@ def scenario(kind, step=False):
                 break
             t, bits, v = int(f["t_ms"]), int(f["f0"]) & ~8, int(f["v0"])
             rows.append((t, int(f["p0"]), v, bits))
-            if step and t >= STEP_AT_S * 1000 and t0_ms < STEP_AT_S * 1000:
-                link.request("SET 0 45000")  # detection counts from here: the frozen reading now matters
-                t0_ms = t
-            if detected is None and bits and t >= t0_ms - 50:
+            if step and t >= STEP_AT_S * 1000 and not stepped:
+                link.request("SET 0 45000")  # telemetry sent meanwhile is skipped: the SET took
+                stepped, t0_ms = True, None  # effect at the latest one row before the next one
+                continue
+            if stepped and t0_ms is None:
+                t0_ms = t - 2
+            if detected is None and bits and t >= t0_ms - 50 and (stepped or not step):
                 detected = t
             if detected is not None and after is None and t >= detected + 50:
                 after = v
@@ -221,13 +225,14 @@ def soak_figures():
 
 
 READING = """Reading the table: sensor faults (open, short, NAK, diagnostic, noise) are caught within
-a tick or a few (goal <= 20 ms) and close the valves. A reading that freezes is caught in 15 ms
-once a valve works (a working valve moves the reading at least a count a millisecond); with both
-valves closed, as in this scenario, a frozen reading cannot be told from a steady pressure so
-quickly (see the runs below), and 1.5 s of the very same count is the test. The goal of 20 ms is
-missed there, while the frozen reading is still the true pressure; the row "then a step" shows the
-same fault caught within 20 ms of the reference moving, that is of the frozen reading starting
-to matter, with the valves closed before the pressure left the frozen value. A charge valve stuck open is caught
+a tick or a few (goal <= 20 ms) and close the valves. A reading that freezes is caught 12 readings after
+a valve begins to work (once open, after ~6 ms, a working valve moves the reading at least a
+count a millisecond), or at once when a valve is set to work on a reading already 40 readings
+unchanged. With both valves closed, as in this scenario, a frozen reading cannot be told from a
+steady pressure so quickly (see the runs below), and 1.5 s of the very same count is the test:
+the goal of 20 ms is missed there, while the frozen reading is still the true pressure. The row
+"then a step" shows the same fault caught as the reference moves, the tick the valve is
+commanded, before any air moves (the peak is unchanged). A charge valve stuck open is caught
 as a reading that venting cannot move, vented, and the pump stopped: the pressure stays under
 the limit. A lost supply is seen on the receiver sensor
 (under `limits.supply_min_kpa`, once the receiver had filled after boot) and closes the valves. A

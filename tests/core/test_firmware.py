@@ -292,7 +292,7 @@ def fault_after(controller, ref_pa, ms):
 
 
 def test_a_frozen_reading_closes_the_valves():
-    # Valves closed: 1.5 s of identical readings; a working valve: 15 ms.
+    # Valves closed: 1.5 s of identical readings; a working valve: 12 ms.
     for ref, limit_ms in ((0, 1500), (40000, 15)):
         board, world, serial = boot(CONFIG, synthetic_blob())
         ask(board, world, serial, "CTRL 0 hysteresis")
@@ -304,6 +304,20 @@ def test_a_frozen_reading_closes_the_valves():
         assert "frozen" in f["fault"] and world.pins.get(2, 0) == 0 and world.pins.get(3, 0) == 0, (ref, f)
     # A live reading at rest for as long is no fault.
     assert fault_after("off", 0, 3000) == "none"
+
+
+def test_a_quiet_run_at_rest_does_not_carry_into_a_valves_opening():
+    # A live sensor at rest repeats itself now and then (runs of 20 in an hour); the valve's
+    # first milliseconds, before the air moves, must not add to such a run.
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 hysteresis")
+    world.forced = world.counts()
+    run_ms(board, world, 30)  # a quiet run at rest ...
+    ask(board, world, serial, "SET 0 40000")
+    run_ms(board, world, 8)  # ... and the valve's opening delay: the reading has not moved yet
+    world.forced = None
+    run_ms(board, world, 50)
+    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"
 
 
 def test_a_leak_to_atmosphere_closes_the_valves():

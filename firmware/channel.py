@@ -189,8 +189,8 @@ class Channel:
         working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.cfg["max_pa"] // 2)
         if p == self.last_p:
             self.same += 1
-            # counted apart from the valve's start: a quiet run at rest (a live sensor's noise
-            # gives ~10 repeats a minute) must not carry into the valve's first milliseconds
+            # counted apart from the valve's start: a live sensor's quiet run at rest (10 and more
+            # repeats are common) must not carry into the valve's first milliseconds
             self.same_working = self.same_working + 1 if working else 0
         else:
             self.same = 0

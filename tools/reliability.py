@@ -59,13 +59,11 @@ def scenario(kind, step=False):
         link.request("SET 0 30000")
         link.request("STREAM 500")
         detected = after = None
-        rows = []
         while True:
             f = link.telemetry(10)
             if f is None:
                 break
             t, bits, v = int(f["t_ms"]), int(f["f0"]) & ~8, int(f["v0"])
-            rows.append((t, int(f["p0"]), v, bits))
             if step and t >= STEP_AT_S * 1000 and not stepped:
                 link.request("SET 0 45000")  # telemetry sent meanwhile is skipped: the SET took
                 stepped, t0_ms = True, None  # effect at the latest one row before the next one

@@ -118,7 +118,7 @@ def quiet_runs(hours=1.0, levels_kpa=(0.0, 20.0, 40.0)):
 
 
 def frozen_figures():
-    from firmware.channel import _FROZEN_CLOSED, _FROZEN_OPEN
+    from firmware.channel import _FROZEN_CLOSED, _FROZEN_OPEN, _FROZEN_RUN
 
     longest = quiet_runs()
     runs = ", ".join(f"{n} at {p:g} kPa" for p, n in longest.items())
@@ -128,7 +128,8 @@ def frozen_figures():
             f"longest runs of identical readings are {runs}. A rest threshold of 20 readings (20 ms) would "
             f"have tripped on this healthy sensor within the hour at {tripped} of {len(longest)} pressures; "
             f"the firmware waits for {_FROZEN_CLOSED + 1} at rest and "
-            f"{_FROZEN_OPEN + 1} while a valve works (then every reading must move).", ""]
+            f"{_FROZEN_OPEN} more once a valve begins to work (then every reading must move), or none more "
+            f"when the reading was already {_FROZEN_RUN} times the same.", ""]
 
 
 def storage_figures():

@@ -308,8 +308,11 @@ class BoardProcess:
     """A virtual board in a child process (for tests and the demo): ``with BoardProcess(...) as b:``."""
 
     def __init__(self, *args):
+        # The child's temporary flash and FIFOs live here, so a board killed outright leaves nothing.
+        self.tmp = tempfile.TemporaryDirectory(prefix="pneu-board-")
         self.proc = subprocess.Popen([sys.executable, "-m", "sim.board", "--pty", *map(str, args)], cwd=ROOT,
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env=dict(os.environ, TMPDIR=self.tmp.name))
         line = self.proc.stdout.readline()
         if not line.startswith("PORT "):
             self.close()
@@ -324,6 +327,7 @@ class BoardProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+        self.tmp.cleanup()
 
     def __enter__(self):
         return self

@@ -2,7 +2,7 @@
 #     MICROPYPATH=.:.frozen micropython tests/fuzz_firmware.py 100000
 import sys
 
-from tests.core.fakes import CONFIG, ask, boot
+from tests.core.fakes import CONFIG, ask, boot, remove_scratch
 from tests.core.fixtures import synthetic_blob
 from tests.core.test_reliability import fuzz
 
@@ -13,5 +13,6 @@ del serial.lines[:]
 opened = world.opened
 bad = fuzz(board, world, serial, n, 20261213)
 hello = ask(board, world, serial, "HELLO")
+remove_scratch()
 print("lines %d not_err %d valve_openings %d hello %s" % (n, bad, world.opened - opened,
                                                             "ok" if hello and hello[0].startswith("OK hello") else "no"))

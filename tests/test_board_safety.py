@@ -64,12 +64,13 @@ def test_calibration_survives_a_board_that_stops(tmp_path):
         board.proc.send_signal(signal.SIGKILL)  # the board dies mid-sweep
         _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1 and "saved in" in err and "--resume" in err and err.strip().count("\n") == 0, err
-    kept = len(read(raw)[1])
+    before = read(raw)[1]
+    kept = len(before)
     assert kept >= 8
     with VBoard("--orifice", "0.9") as board:
         r = run(args + ["--port", board.port, "--resume", "--json"], timeout=600)
     assert r.returncode == 0, r.stderr
-    assert len(read(raw)[1]) == 30 and read(raw)[1][:kept] == read(raw)[1][:kept]
+    assert len(read(raw)[1]) == 30 and read(raw)[1][:kept] == before
 
 
 def fake_board(reply):

@@ -152,7 +152,8 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
 
     from host.plans import t_max_for
 
-    tmp = Path(tempfile.mkdtemp(prefix="pneu-bench-"))
+    tmp_dir = tempfile.TemporaryDirectory(prefix="pneu-bench-")
+    tmp = Path(tmp_dir.name)
     jobs = [(d, plan, cap) for d in orifices for plan, cap in (("fast", False), ("fast", True), ("paper", False))]
 
     def one(j):
@@ -161,7 +162,7 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
         return _calibrate_json(["--orifice", str(d), "--plan", plan, "--holdout", str(holdout), "--seed", "7",
                                 "--out", str(tmp / f"{plan}-{d}-{cap}.bin"), *extra])
 
-    with ThreadPoolExecutor(2) as pool:
+    with tmp_dir, ThreadPoolExecutor(2) as pool:
         res = dict(zip(jobs, pool.map(one, jobs)))
     lines = ["## Calibration plans (host/calibrate.py --sim), rig time and held-out accuracy", "",
              f"Held-out: {holdout} random pulses (seed 7), |settled dP - the table's prediction|. Command: "

@@ -12,6 +12,7 @@ last soak run (results/soak.log, from tools/soak.py).
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -96,6 +97,7 @@ def scenario(kind, step=False):
     finally:
         proc.terminate()
         _, err = proc.communicate(timeout=20)
+        shutil.rmtree(tmp, ignore_errors=True)
     peak = [ln for ln in err.splitlines() if "true peak" in ln]
     res["peak_kpa"] = float(peak[-1].split("true peak ")[1].split()[0]) if peak else None
     return res

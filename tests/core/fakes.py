@@ -141,17 +141,33 @@ class FakeClock:
 
 
 _dirs = [0]
+# One scratch root per process (id() differs between runs and interpreters); remove_scratch()
+# deletes it, so a test run leaves nothing behind in /tmp.
+_ROOT = "/tmp/pneu-fw-%d" % (id(_dirs) % 100000)
 
 
 def scratch_store():
     _dirs[0] += 1
-    path = "/tmp/pneu-fw-%d-%d" % (id(_dirs) % 100000, _dirs[0])
-    try:
-        os.mkdir(path)
-    except OSError:
-        for name in os.listdir(path):
-            os.remove(path + "/" + name)
+    for path in (_ROOT, "%s/%d" % (_ROOT, _dirs[0])):
+        try:
+            os.mkdir(path)
+        except OSError:
+            pass
+    for name in os.listdir(path):
+        os.remove(path + "/" + name)
     return Store(path)
+
+
+def remove_scratch():
+    try:
+        subdirs = os.listdir(_ROOT)
+    except OSError:
+        return
+    for sub in subdirs:
+        for name in os.listdir(_ROOT + "/" + sub):
+            os.remove("%s/%s/%s" % (_ROOT, sub, name))
+        os.rmdir(_ROOT + "/" + sub)
+    os.rmdir(_ROOT)
 
 
 def write_file(store, name, data):

@@ -25,6 +25,8 @@ def run(modules=MODULES):
                 print("FAIL", name, attr, repr(e))
                 if hasattr(sys, "print_exception"):
                     sys.print_exception(e)
+    if "tests.core.fakes" in sys.modules:
+        sys.modules["tests.core.fakes"].remove_scratch()
     print("%s: %d passed, %d failed" % (sys.implementation.name, passed, failed))
     return failed
 

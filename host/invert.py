@@ -1,7 +1,10 @@
 """Invert calibration samples into the two uniform tables of the LUT blob (paper Sec. III-B).
 
 For each valve and on-time, the settled changes measured at scattered initial pressures are
-interpolated onto the uniform pressure rows that they bracket or lie close to; between such
+interpolated onto the uniform pressure rows that they bracket or lie close to (past the first
+or last sample, along the secant to a sample at least SECANT_PA away; a deflation as the
+fraction of the pressure above the vent floor that it releases, which hardly moves with the
+start pressure, where the change itself falls to zero with it); between such
 on-times a row is left to interpolate along on-time (the change moves fast with the start
 pressure, so copying a sample from kilopascals away is worse), and only past them does it take
 the nearest samples up to FAR_PA away.  Along each row, dP(t_on) is made monotone by
@@ -22,8 +25,9 @@ from shared.valves import CHARGE, DISCHARGE
 P_AXIS = (0, 2500, 23)  # p0, step, points: 0 .. 55 kPa
 E_AXIS = (0, 1375, 41)  # e0, step, points: 0 .. 55 kPa
 NEAR_PA = 2500  # an on-time's samples tell a row this close to one of them, or between two of
-SPAN_PA = 15000  # them this far apart; a row interpolates other on-times from its neighbours in
+SPAN_PA = 7500  # them this far apart; a row interpolates other on-times from its neighbours in
 FAR_PA = 7500  # on-time, and past its first or last takes the nearest samples up to this far
+SECANT_PA = 2000  # a slope to extrapolate along spans at least this much (noise stays small)
 UNREACHABLE_PA = 65535
 
 
@@ -85,11 +89,18 @@ def forward_grid(samples, valve, p_axis=P_AXIS):
     grid = np.full((len(rows), len(times)), np.nan)
     counts = np.zeros_like(grid)
     sign = 1.0 if valve == CHARGE else -1.0
+    # A deflation is interpolated as the fraction it vents of the pressure above the floor
+    # the valve vents to (the lowest settled end seen); a charge as the change itself.
+    floor = min(s.p_after_pa for s in own) if own and valve == DISCHARGE else None
     told = np.zeros(grid.shape, bool)  # the on-time's samples tell this row (else only FAR_PA away)
     for k, t in enumerate(times):
         p, d = _merge(sorted((s.p_before_pa, sign * s.dp_pa) for s in own if s.on_us == t))
         near = np.min(np.abs(rows[:, None] - p[None, :]), axis=1)
-        est = pchip(rows, p, d) if len(p) > 1 else np.full(len(rows), d[0])
+        if floor is None:
+            est = extend(rows, p, d)
+        else:
+            vented = np.minimum(extend(rows, p, d / np.maximum(p - floor, 500.0)), 1.0)
+            est = vented * np.maximum(rows - floor, 0.0)
         told[:, k] = near <= NEAR_PA
         if len(p) > 1:
             hi = np.clip(np.searchsorted(p, rows), 1, len(p) - 1)
@@ -107,6 +118,23 @@ def forward_grid(samples, valve, p_axis=P_AXIS):
             grid[g, drop] = np.nan
             counts[g, drop] = 0.0
     return times, grid, counts
+
+
+def extend(x, xs, ys):
+    """pchip inside the samples; beyond them, along the secant to the nearest sample at least
+    SECANT_PA away (constant if there is none)."""
+    if len(xs) == 1:
+        return np.full(len(x), ys[0])
+    y = pchip(x, xs, ys)
+    lo = np.flatnonzero(xs >= xs[0] + SECANT_PA)
+    hi = np.flatnonzero(xs <= xs[-1] - SECANT_PA)
+    if len(lo):
+        j = lo[0]
+        y = np.where(x < xs[0], ys[0] + (x - xs[0]) * (ys[j] - ys[0]) / (xs[j] - xs[0]), y)
+    if len(hi):
+        j = hi[-1]
+        y = np.where(x > xs[-1], ys[-1] + (x - xs[-1]) * (ys[-1] - ys[j]) / (xs[-1] - xs[j]), y)
+    return y
 
 
 def _merge(points, within_pa=300):

@@ -11,8 +11,11 @@ pressure.
 no venting back) on a geometric on-time ladder that is refined where the settled change jumps
 most between neighbouring rungs, so it is densest where dP changes fastest, and extended past
 the nominal valve maximum while longer pulses still change the settled pressure (a slow wall).  A greedy walk
-picks, from the present pressure, the pulse that fills the emptiest (valve, on-time, pressure)
-cell and keeps the actuator inside the calibrated range.
+picks, from the present pressure, the pulse that fills an unmeasured (valve, on-time, pressure)
+cell, landing where most cells are still open, and keeps the actuator inside the calibrated
+range.  The pressure cells are the table's rows, 2.5 kPa apart: the settled change moves fast
+with the start pressure, more than with the on-time.  The paper's pressures are filled first,
+so a budget that runs out leaves single rows between measured ones.
 """
 
 import math
@@ -22,6 +25,7 @@ from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
 
 PAPER_PRESSURES_PA = (0, 2500, 5000, 10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000, 55000)
+FINE_PRESSURES_PA = tuple(range(0, 55001, 2500))  # the table's rows
 PAPER_ON_TIMES = 51
 T_MIN_US = 20000
 # The paper's valve maximum on-time per orifice (Sec. IV-B).
@@ -30,6 +34,7 @@ DEFAULT_T_MAX_US = 5000000
 RANGE_PA = (0, 55000)
 REFINE_AT_PA = 25000
 CAP_US = 6000000  # the firmware's default maximum on-time
+EXTEND = 1.5  # each rung past the valve maximum is this much longer (short enough to stay in range)
 
 
 @dataclass(frozen=True)
@@ -61,8 +66,8 @@ class PaperPlan:
 class FastPlan:
     name = "fast"
 
-    def __init__(self, t_max_us, t_min_us=T_MIN_US, rungs=7, max_rungs=14, gap_pa=2500, top_pa=60000,
-                 budget=460, cap_us=CAP_US):
+    def __init__(self, t_max_us, t_min_us=T_MIN_US, rungs=7, max_rungs=12, gap_pa=2500, top_pa=60000,
+                 budget=500, cap_us=CAP_US):
         ratio = (t_max_us / t_min_us) ** (1.0 / (rungs - 1))
         self.base = [int(round(t_min_us * ratio**k)) for k in range(rungs)]
         self.max_rungs = max_rungs
@@ -70,7 +75,7 @@ class FastPlan:
         self.gap_pa = gap_pa  # refine a ladder until neighbouring rungs differ by less than this
         self.top_pa = top_pa  # never aim a pulse above this
         self.budget = budget
-        self.bins = PAPER_PRESSURES_PA
+        self.bins = FINE_PRESSURES_PA
 
     # -- derived state, recomputed from the samples every time -------------------------------
     def _ladder(self, samples, valve):
@@ -83,14 +88,15 @@ class FastPlan:
         # Beyond the nominal valve maximum while the longest rung still keeps growing: the
         # table must reach across the whole range from the bottom (charge) or top (discharge).
         edge = RANGE_PA[0] if valve == CHARGE else RANGE_PA[1]
-        while ladder[-1] * 2 <= self.cap_us:
+        while ladder[-1] * EXTEND <= self.cap_us:
             last, prev = _nearest_dp(own, ladder[-1], edge), _nearest_dp(own, ladder[-2], edge)
             if last is None or prev is None or abs(last) >= 0.9 * (RANGE_PA[1] - RANGE_PA[0]):
                 break
             if abs(last) - abs(prev) < self.gap_pa:
                 break
-            ladder.append(ladder[-1] * 2)
-        while len(ladder) < self.max_rungs + 4:
+            ladder.append(int(ladder[-1] * EXTEND))
+        cap = self.max_rungs + len(ladder) - len(self.base)  # refinements besides any extension
+        while len(ladder) < cap:
             gaps = []
             # Judged at a mid-range pressure, and at the edge the longest pulses start from (where
             # only samples started close to it compare: the change there moves fast with pressure).
@@ -162,6 +168,9 @@ class FastPlan:
         cells = self._open_cells(samples)
         if not cells:
             return None
+        # The paper's pressures first, then those between: a budget that runs out then leaves
+        # gaps between measured pressures, not whole regions unmeasured.
+        cells = [c for c in cells if self.bins[c[2]] in PAPER_PRESSURES_PA] or cells
         here = self._bin(p)
         per_bin = {}
         for _, _, b in cells:

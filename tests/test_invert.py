@@ -1,0 +1,88 @@
+"""host/invert.py and host/plans.py on synthetic samples: the fit, the edges, the plan's order."""
+
+import math
+
+import numpy as np
+
+from host.invert import SECANT_PA, extend, forward_grid, pava, rows_pa
+from host.plans import PAPER_PRESSURES_PA, FastPlan
+from host.rig import Sample
+from shared.valves import CHARGE, DISCHARGE
+
+
+def sample(valve, on_us, p0, dp):
+    return Sample(valve, on_us, None, int(p0), int(p0 + dp), int(max(p0, p0 + dp)), 500, 0, 1000)
+
+
+def test_pava_is_the_monotone_least_squares_fit():
+    fit = pava([1.0, 3.0, 2.0, 4.0, 0.0], [1, 1, 1, 1, 1])
+    assert np.allclose(fit, [1.0, 2.25, 2.25, 2.25, 2.25])  # 3, 2, 4, 0 pool to their mean
+
+
+def test_extend_follows_the_secant_past_the_samples():
+    xs = np.array([5000.0, 5500.0, 9000.0, 13000.0])
+    ys = 2.0 * xs
+    y = extend(np.array([0.0, 20000.0]), xs, ys)
+    # The slope spans at least SECANT_PA: 5000 -> 9000 below (not the 500 Pa to 5500), 9000 -> 13000 above.
+    assert SECANT_PA <= 4000
+    assert np.allclose(y, [0.0, 40000.0])
+
+
+def test_extend_is_flat_without_a_distant_sample():
+    xs = np.array([5000.0, 5400.0])
+    ys = np.array([100.0, 900.0])  # a steep slope over 400 Pa is mostly noise: not extrapolated
+    assert np.allclose(extend(np.array([0.0, 9000.0]), xs, ys), [100.0, 900.0])
+
+
+def vent(p0, t_us):
+    """A deflation that releases a fixed fraction of the pressure: dP = -p0 (1 - exp(-t/tau))."""
+    return -p0 * (1.0 - math.exp(-t_us / 200000.0))
+
+
+def test_deflation_rows_below_the_samples_scale_with_their_pressure():
+    times = (20000, 100000, 400000)
+    samples = [sample(DISCHARGE, t, p0, vent(p0, t)) for t in times for p0 in (9000, 14000, 30000, 45000)]
+    samples.append(sample(DISCHARGE, 2000000, 9000, -9000))  # a full vent: the floor is 0 Pa
+    on, grid, _ = forward_grid(samples, DISCHARGE)
+    rows = rows_pa()
+    for k, t in enumerate(on[:3]):
+        for g in np.flatnonzero((rows >= 2500) & (rows < 9000)):
+            # A change copied from 9 kPa would be too large for a row at 2.5-7.5 kPa.
+            assert abs(grid[g, k] - abs(vent(rows[g], t))) < 30, (t, rows[g], grid[g, k])
+            assert grid[g, k] <= rows[g]
+
+
+class ToyRig:
+    """A settled pulse in closed form: charge fills towards 100 kPa, discharge vents towards 0."""
+
+    def __init__(self):
+        self.p = 0.0
+
+    def experiment(self, valve, on_us, target_pa=None):
+        f = 1.0 - math.exp(-on_us / 3000000.0)
+        end = self.p + (100000.0 - self.p) * f if valve == CHARGE else self.p * (1.0 - f)
+        s = sample(valve, on_us, self.p, end - self.p)
+        self.p = float(s.p_after_pa)
+        return s
+
+
+def test_a_fast_plan_cut_short_leaves_only_cells_between_the_paper_pressures():
+    plan, rig, samples = FastPlan(900000, budget=650), ToyRig(), []
+    while (req := plan.next_request(samples)) is not None:
+        samples.append(rig.experiment(req.valve, req.on_us))
+    left = plan._open_cells(samples)
+    assert len(samples) == 650 and left  # the budget ran out first
+    assert all(plan.bins[b] not in PAPER_PRESSURES_PA for _, _, b in left)
+
+
+def test_a_sparse_rung_leaves_the_rows_between_its_samples_to_its_neighbours():
+    full = [sample(CHARGE, t, p0, 1000 + t // 100) for t in (100000, 400000) for p0 in range(0, 55001, 2500)]
+    sparse = [sample(CHARGE, 200000, p0, 3000) for p0 in (29000, 39700)]  # 10.7 kPa apart
+    on, grid, _ = forward_grid(full + sparse, CHARGE)
+    k = list(on).index(200000)
+    rows = rows_pa()
+    told = np.abs(rows - 29000) <= 2500
+    told |= np.abs(rows - 39700) <= 2500
+    between = (rows > 29000) & (rows < 39700) & ~told
+    assert between.any() and np.isnan(grid[between, k]).all()
+    assert not np.isnan(grid[told, k]).any()

@@ -21,11 +21,12 @@ so a budget that runs out leaves single rows between measured ones.
 import math
 from dataclasses import dataclass
 
+from host.invert import rows_pa
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
 
 PAPER_PRESSURES_PA = (0, 2500, 5000, 10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000, 55000)
-FINE_PRESSURES_PA = tuple(range(0, 55001, 2500))  # the table's rows
+FINE_PRESSURES_PA = tuple(int(p) for p in rows_pa())  # the table's rows
 PAPER_ON_TIMES = 51
 T_MIN_US = 20000
 # The paper's valve maximum on-time per orifice (Sec. IV-B).
@@ -34,7 +35,6 @@ DEFAULT_T_MAX_US = 5000000
 RANGE_PA = (0, 55000)
 REFINE_AT_PA = 25000
 CAP_US = 6000000  # the firmware's default maximum on-time
-EXTEND = 1.5  # each rung past the valve maximum is this much longer (short enough to stay in range)
 
 
 @dataclass(frozen=True)
@@ -79,22 +79,13 @@ class FastPlan:
 
     # -- derived state, recomputed from the samples every time -------------------------------
     def _ladder(self, samples, valve):
-        """On-times for a valve: the geometric base, plus midpoints where dP jumps most.
+        """On-times for a valve: the reach (below), plus midpoints where dP jumps most.
 
         The jump between neighbouring rungs is judged from the samples of exactly those
         on-times started nearest a mid-range pressure and nearest the range edge."""
-        ladder = list(self.base)
         own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
-        # Beyond the nominal valve maximum while the longest rung still keeps growing: the
-        # table must reach across the whole range from the bottom (charge) or top (discharge).
-        edge = RANGE_PA[0] if valve == CHARGE else RANGE_PA[1]
-        while ladder[-1] * EXTEND <= self.cap_us:
-            last, prev = _nearest_dp(own, ladder[-1], edge), _nearest_dp(own, ladder[-2], edge)
-            if last is None or prev is None or abs(last) >= 0.9 * (RANGE_PA[1] - RANGE_PA[0]):
-                break
-            if abs(last) - abs(prev) < self.gap_pa:
-                break
-            ladder.append(int(ladder[-1] * EXTEND))
+        ladder = self._reach(samples, own, valve)
+        edge = _edge(valve)
         cap = self.max_rungs + len(ladder) - len(self.base)  # refinements besides any extension
         while len(ladder) < cap:
             gaps = []
@@ -110,6 +101,25 @@ class FastPlan:
             if gap <= self.gap_pa:
                 break
             ladder.insert(i + 1, int(round(math.sqrt(ladder[i] * ladder[i + 1]))))
+        return ladder
+
+    def _reach(self, samples, own, valve):
+        """The geometric base, extended beyond the nominal valve maximum while the longest rung
+        still keeps growing: the table must reach across the whole range from the bottom
+        (charge) or top (discharge)."""
+        ladder = list(self.base)
+        edge = _edge(valve)
+        while ladder[-1] * 2 <= self.cap_us:
+            # Compared from (nearly) the same start: the change there moves fast with pressure.
+            last, prev = _nearest_dp(own, ladder[-1], edge, 3000), _nearest_dp(own, ladder[-2], edge, 3000)
+            if last is None or prev is None or abs(last) >= 0.9 * (RANGE_PA[1] - RANGE_PA[0]):
+                break
+            if abs(last) - abs(prev) < self.gap_pa:
+                break
+            # Double it, or a smaller step if double would overrun the range from the edge:
+            # a rung that no experiment can use leaves the on-times below it unmeasured.
+            longer = ladder[-1] * 2
+            ladder.append(longer if self._feasible(samples, valve, longer, edge) else int(longer / math.sqrt(2)))
         return ladder
 
     def _bin(self, p_pa):
@@ -168,9 +178,16 @@ class FastPlan:
         cells = self._open_cells(samples)
         if not cells:
             return None
-        # The paper's pressures first, then those between: a budget that runs out then leaves
-        # gaps between measured pressures, not whole regions unmeasured.
-        cells = [c for c in cells if self.bins[c[2]] in PAPER_PRESSURES_PA] or cells
+        # First the longest rung from the edge it starts at: that sample decides whether the
+        # ladder must reach further (a full deflation from the top takes seconds).  Then the
+        # paper's pressures, then those between: a budget that runs out then leaves gaps
+        # between measured pressures, not whole regions unmeasured.
+        reach = set()
+        for v in (CHARGE, DISCHARGE):
+            own = [s for s in samples if s.valve == v and not s.status & CLIPPED]
+            reach.add((v, self._reach(samples, own, v)[-1], self._bin(_edge(v))))
+        cells = ([c for c in cells if c in reach] or [c for c in cells if self.bins[c[2]] in PAPER_PRESSURES_PA]
+                 or cells)
         here = self._bin(p)
         per_bin = {}
         for _, _, b in cells:
@@ -198,6 +215,11 @@ class FastPlan:
 
     def remaining(self, samples):
         return min(len(self._open_cells(samples)), self.budget - len(samples))
+
+
+def _edge(valve):
+    """The pressure a valve's longest pulses start from: the bottom for charge, the top for discharge."""
+    return RANGE_PA[0] if valve == CHARGE else RANGE_PA[1]
 
 
 def _nearest_dp(samples, on_us, p_pa, within_pa=10000):

@@ -86,3 +86,16 @@ def test_a_sparse_rung_leaves_the_rows_between_its_samples_to_its_neighbours():
     between = (rows > 29000) & (rows < 39700) & ~told
     assert between.any() and np.isnan(grid[between, k]).all()
     assert not np.isnan(grid[told, k]).any()
+
+
+def test_a_fast_plan_cut_short_has_tried_its_longest_rung_from_its_edge():
+    # That sample decides whether the ladder must reach further; a full vent takes seconds.
+    plan, rig, samples = FastPlan(900000, budget=250), ToyRig(), []
+    while (req := plan.next_request(samples)) is not None:
+        samples.append(rig.experiment(req.valve, req.on_us))
+    assert plan._open_cells(samples)  # the budget ran out first
+    for valve, edge in ((CHARGE, 0), (DISCHARGE, 55000)):
+        own = [s for s in samples if s.valve == valve]
+        reach = plan._reach(samples, own, valve)
+        assert valve == CHARGE or reach[-1] > 900000  # the toy's slow vent needs rungs past the maximum
+        assert any(s.on_us == reach[-1] and abs(s.p_before_pa - edge) <= 3000 for s in own), valve

@@ -6,7 +6,7 @@
 import gc
 import time
 
-from tests.core.fakes import FakeSerial, World, make_machine, scratch_store, write_file
+from tests.core.fakes import FakeSerial, World, make_machine, remove_scratch, scratch_store, write_file
 from tests.core.fixtures import synthetic_blob
 
 # Four channels need I2C sensors on an RP2040 (three ADC inputs): SSC I2C at 0x28..0x2B.
@@ -111,3 +111,4 @@ def pulse_error(board, world, ch, on_us):
     return time.ticks_diff(closed, opened) - on_us
 
 main()
+remove_scratch()

@@ -272,6 +272,9 @@ def main(argv=None):
     if not args.only:
         lines += frozen_figures() + storage_figures() + fuzz_figures() + config_figures() + soak_figures()
     Path(args.out).write_text("\n".join(lines) + "\n")
+    from tests.core.fakes import remove_scratch
+
+    remove_scratch()  # the in-process boards' scratch stores
     print(f"wrote {args.out}")
 
 

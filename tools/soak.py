@@ -14,7 +14,7 @@ import sys
 import time
 
 from firmware.app import STALL_US, Board
-from tests.core.fakes import FakeSerial, make_machine, scratch_store, write_file
+from tests.core.fakes import FakeSerial, make_machine, remove_scratch, scratch_store, write_file
 from tests.core.fixtures import Lcg, synthetic_blob
 
 PINS = ((2, 3), (6, 7), (8, 9), (10, 11))
@@ -108,6 +108,7 @@ def main(minutes):
               minutes, sys.implementation.name, steps, quick, over, tick, 100.0 * over / max(1, steps), step_max, late, worst,
               STALL_US, heap[0] if heap else 0, heap[-1] if heap else 0, "faults" if faulted else "no fault"))
     ok = not (faulted or missed or shrank)
+    remove_scratch()
     print("PASS" if ok else "FAIL")
     return 0 if ok else 1
 

@@ -83,7 +83,7 @@ class FastPlan:
 
         The jump between neighbouring rungs is judged from the samples of exactly those
         on-times started nearest a mid-range pressure and nearest the range edge."""
-        own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
+        own = _own(samples, valve)
         ladder = self._reach(samples, own, valve)
         edge = _edge(valve)
         cap = self.max_rungs + len(ladder) - len(self.base)  # refinements besides any extension
@@ -130,7 +130,7 @@ class FastPlan:
 
         Between measured on-times it interpolates in log on-time; beyond the longest it grows
         as on_us**0.6 (filling slows as the pressures meet); below the shortest, linearly."""
-        own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
+        own = _own(samples, valve)
         if not own:
             return None
         near = [s for s in own if abs(s.p_before_pa - p_pa) <= 7500] or own
@@ -182,10 +182,7 @@ class FastPlan:
         # ladder must reach further (a full deflation from the top takes seconds).  Then the
         # paper's pressures, then those between: a budget that runs out then leaves gaps
         # between measured pressures, not whole regions unmeasured.
-        reach = set()
-        for v in (CHARGE, DISCHARGE):
-            own = [s for s in samples if s.valve == v and not s.status & CLIPPED]
-            reach.add((v, self._reach(samples, own, v)[-1], self._bin(_edge(v))))
+        reach = {(v, self._reach(samples, _own(samples, v), v)[-1], self._bin(_edge(v))) for v in (CHARGE, DISCHARGE)}
         cells = ([c for c in cells if c in reach] or [c for c in cells if self.bins[c[2]] in PAPER_PRESSURES_PA]
                  or cells)
         here = self._bin(p)
@@ -215,6 +212,11 @@ class FastPlan:
 
     def remaining(self, samples):
         return min(len(self._open_cells(samples)), self.budget - len(samples))
+
+
+def _own(samples, valve):
+    """A valve's samples whose pulse ran its full on-time (not clipped at the pressure limit)."""
+    return [s for s in samples if s.valve == valve and not s.status & CLIPPED]
 
 
 def _edge(valve):

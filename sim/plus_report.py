@@ -115,7 +115,13 @@ def report(out):
     lines += ["## The issue's goals, checked", "", "| goal | inverse-plus | bound | holds |", "|---|---|---|---|"]
     for name, v, bound, _ in checks:
         lines.append(f"| {name} | {v:.2f} | {bound:.2f} | {'yes' if v <= bound + 1e-9 else 'no'} |")
-    return lines + ["", FINDINGS]
+    dyn = {o: {c: get_("main", o, "dynamic", c) for c in ("hysteresis", "inverse", "inverse-plus")} for o in ORIFICES}
+    figures = {f"{k}{tag}": v for o, tag in ((0.6, "6"), (0.9, "9")) for k, v in (
+        ("inv", dyn[o]["inverse"]["rmse_kpa"]), ("n_inv", dyn[o]["inverse"]["switches"]),
+        ("p", dyn[o]["inverse-plus"]["rmse_kpa"]), ("n_p", dyn[o]["inverse-plus"]["switches"]),
+        ("bound", 2 * dyn[o]["hysteresis"]["switches"]))}
+    figures["zig9"] = 4950 / (figures["bound9"] * 12 ** 0.5)
+    return lines + ["", FINDINGS.format(**figures)]
 
 
 FINDINGS = """## Why the misses miss
@@ -132,17 +138,23 @@ FINDINGS = """## Why the misses miss
 - **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** The chirp moves the
   reference 4950 kPa in all (55 cycles of +-22.5 kPa). A 0.9 mm valve fills at up to 720 kPa/s
   against the chirp's 141 kPa/s peak, so each opening moves the pressure in a jump. A pressure
-  that zigzags around the reference in N equal jumps has RMSE = 4950 / (N sqrt 12): 2.40 kPa at
-  the goal's 596 openings; even jumps sized optimally along the chirp (in proportion to the
-  cube root of its slope) leave 2.17 kPa, above inverse's 2.04. A lead/dwell grid (lead 35-70 ms,
-  dwell 60-120 ms) lies on RMSE x openings = 1420-1560 kPa, on the equal-jump curve, so at 0.9
-  mm the two goals exclude each other; inverse-plus takes the RMSE goal (1.98 with 788 openings,
-  inverse 2204). At 0.6 mm the slower valve can follow part of a rise with one opening, and inverse-plus
-  meets the switch goal (778 of 794) at 1.45 kPa against inverse's 1.31 (3006 openings); the
-  grid's nearest point to both is 1.34 kPa with 874 openings (lead 28 ms, dwell 50 ms): the
-  decisions come every 10 ms, so the openings step from ~870 to ~775 between dwells of 50 and
-  55 ms and nothing lies between. The ablation rows show the trade: without ECONOMY the RMSE is
-  lower and the openings double.
+  that zigzags around the reference in N equal jumps has RMSE = 4950 / (N sqrt 12): {zig9:.2f} kPa
+  at the goal's {bound9} openings; even jumps sized optimally along the chirp (in proportion to the
+  cube root of its slope) leave 2.17 kPa at 596, above inverse's {inv9:.2f}. On an earlier table a
+  lead/dwell grid (lead 35-70 ms, dwell 60-120 ms) lay on RMSE x openings = 1420-1560 kPa, on the
+  equal-jump curve, so at 0.9 mm the two goals exclude each other; inverse-plus takes the RMSE goal
+  ({p9:.2f} with {n_p9} openings, inverse {n_inv9}). At 0.6 mm the slower valve can follow part of a
+  rise with one opening, and inverse-plus meets the switch goal ({n_p6} of {bound6}) at {p6:.2f} kPa
+  against inverse's {inv6:.2f} ({n_inv6} openings); on that earlier table the grid's nearest point
+  to both was 1.34 kPa with 874 openings (lead 28 ms, dwell 50 ms): the decisions come every 10 ms,
+  so the openings step from ~870 to ~775 between dwells of 50 and 55 ms and nothing lies between.
+  The ablation rows show the trade: without ECONOMY the RMSE is lower and the openings double.
+- **The stiffer wall at 0.9 mm** misses on two steps, 45->50 and 50->55 kPa. There the error left
+  on the stiffer wall is just under the charge dead zone (the shortest pulse makes 4.7-5.1 kPa from
+  45-55 kPa), so whether a pulse fires is a borderline decision. A table from the previous plan
+  fired there (SS RMSE 2.50 kPa); this one leaves the errors. Every other step lands the same with
+  both tables to 10 Pa. Adaptation does not learn from changes within twice the dead zone, so it
+  cannot move the decision.
 - **Adaptation** learns from every clean pulse. A wall relaxes for seconds and the next step
   usually comes first, so a pulse's settled end is extrapolated 1 s after it (Aitken's
   delta-squared over three block means 0.2 s apart, within 0.1 kPa of the end on this plant) when

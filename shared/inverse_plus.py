@@ -19,7 +19,9 @@
 #   ECONOMY   reference moves below JUMP_PA per tick are not steps (a chirp does not fire
 #             every tick); on a moving reference a valve reopens only dwell_us after the last
 #             pulse closed; the valve that undoes the last pulse's overshoot opens only for an
-#             error over twice the resolution; inside the dead zone nothing opens.
+#             error over twice the resolution; inside the dead zone nothing opens, except on
+#             a step whose error is within an eighth of the dead zone's edge (the shortest
+#             pulse lands that close).
 # Integers only; update() allocates nothing.
 
 from shared.adapt import Adapter
@@ -175,7 +177,9 @@ class InversePlus:
         lut = self.lut
         on_us = lut.on_time_us(p_pa, err)
         if on_us <= 0:
-            return False
+            on_us = self._shortest(p_pa, err) if step and self.opts & ECONOMY else 0
+            if on_us <= 0:
+                return False
         valve = CHARGE if err > 0 else DISCHARGE
         if self.opts & ECONOMY and not step and self.last_valve and valve != self.last_valve:
             if not self._far(p_pa, err):
@@ -195,6 +199,15 @@ class InversePlus:
         self.pulses += 1
         self.fresh = False
         return True
+
+    def _shortest(self, p_pa, err):
+        # A step's error just inside the dead zone, within an eighth of it: the shortest pulse
+        # lands within that eighth, as close as the table's resolution allows anyway.
+        z = self.lut.resolution_pa(p_pa, err)
+        e = err if err > 0 else -err  # here e < z <= 65535: the products stay small
+        if e == 0 or 8 * e < 7 * z:
+            return 0
+        return self.lut.on_time_us(p_pa, z if err > 0 else -z)
 
     def _scaled(self, valve, on_us, p_pa, err):
         if valve == CHARGE and self.opts & SUPPLY and self.cal_supply_pa > 0 and self.supply_pa > 0:

@@ -124,7 +124,7 @@ def report(out):
     return lines + ["", FINDINGS.format(**figures)]
 
 
-FINDINGS = """## Why the misses miss
+FINDINGS = """## What the figures say: why the misses miss, and what each refinement does
 
 - **Large steps: RMSE below hysteresis with at most 1.2x the oracle's switches.** On this plant
   the two goals conflict. To settle 45 kPa higher the wall must take in more air than the
@@ -149,12 +149,16 @@ FINDINGS = """## Why the misses miss
   to both was 1.34 kPa with 874 openings (lead 28 ms, dwell 50 ms): the decisions come every 10 ms,
   so the openings step from ~870 to ~775 between dwells of 50 and 55 ms and nothing lies between.
   The ablation rows show the trade: without ECONOMY the RMSE is lower and the openings double.
-- **The stiffer wall at 0.9 mm** misses on two steps, 45->50 and 50->55 kPa. There the error left
-  on the stiffer wall is just under the charge dead zone (the shortest pulse makes 4.7-5.1 kPa from
-  45-55 kPa), so whether a pulse fires is a borderline decision. A table from the previous plan
-  fired there (SS RMSE 2.50 kPa); this one leaves the errors. Every other step lands the same with
-  both tables to 10 Pa. Adaptation does not learn from changes within twice the dead zone, so it
-  cannot move the decision.
+- **A step just inside the dead zone.** On the stiffer wall at 0.9 mm each step lands a little
+  high, so the next 5 kPa step up at 45-55 kPa asks for 4.4-4.6 kPa, just under the charge dead
+  zone there (the shortest pulse makes 4.7-5.1 kPa). Left alone, those errors put the drift case
+  over its bound (3.13 kPa SS RMSE against 2.80, measured when the rule below was added). With
+  ECONOMY a step whose error is within an eighth of the dead zone fires the shortest pulse, which
+  lands within that eighth; errors further inside still open nothing. Firing from three quarters
+  of the dead zone instead lowered the 0.6 mm small-step SS RMSE (0.61 kPa) but raised its RMSE
+  above inverse's (2.68 against 2.64): each 2 kPa step at 10-12 kPa then fires, and so does the
+  step back. Adaptation does not learn from
+  changes within twice the dead zone, so it cannot move this decision.
 - **Adaptation** learns from every clean pulse. A wall relaxes for seconds and the next step
   usually comes first, so a pulse's settled end is extrapolated 1 s after it (Aitken's
   delta-squared over three block means 0.2 s apart, within 0.1 kPa of the end on this plant) when

@@ -172,6 +172,21 @@ def test_economy_does_not_undo_a_small_overshoot():
     assert pulses[1] == 1 < pulses[0]  # without economy discharges and charges chase it
 
 
+def test_economy_fires_the_shortest_pulse_for_a_step_just_inside_the_dead_zone():
+    z = Lut(synthetic_blob()).resolution_pa(20000, 1)
+    shortest = Lut(synthetic_blob()).on_time_us(20000, z)
+    strength = 100 * z // (134 * shortest // TICK)  # a plant on which the shortest pulse makes z
+    for opts, err, fires in ((ECONOMY, z - 1, True), (ECONOMY, (7 * z + 7) // 8, True),
+                             (ECONOMY, 7 * z // 8 - 1, False), (0, z - 1, False)):
+        ctl = plus(opts)
+        plant = Plant(20000, strength)
+        outs = run(ctl, plant, lambda k: 20000 if k < 10 else 20000 + err, 3000)
+        assert ctl.pulses == (1 if fires else 0), (opts, err, z)
+        if fires:  # and it landed within an eighth of the dead zone
+            assert outs.count(CHARGE) * TICK in range(shortest - TICK, shortest + TICK)
+            assert abs(plant.p - 20000 - err) <= z // 8, plant.p
+
+
 def test_supply_compensation_lengthens_charges_at_a_weak_supply():
     assert [isqrt(n) for n in (0, 1, 3, 4, 99, 100, 1000000, (1 << 30) - 1)] == [0, 1, 1, 2, 9, 10, 1000, 32767]
     for n in range(0, 5000, 7):

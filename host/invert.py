@@ -22,7 +22,10 @@ from shared.blob import build
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
 
-P_AXIS = (0, 2500, 23)  # p0, step, points: 0 .. 55 kPa
+# Rows twice as dense as the fast plan's pressure cells: the lookup interpolates the inverse
+# linearly between rows, and near a full vent the on-time for an error moves steeply with the
+# start pressure (held-out p95 0.46-0.62 -> 0.31-0.46 kPa, the same samples).
+P_AXIS = (0, 1250, 45)  # p0, step, points: 0 .. 55 kPa
 E_AXIS = (0, 1375, 41)  # e0, step, points: 0 .. 55 kPa
 NEAR_PA = 2500  # an on-time's samples tell a row this close to one of them, or between two of
 SPAN_PA = 7500  # them this far apart; a row interpolates other on-times from its neighbours in

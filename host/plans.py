@@ -13,20 +13,19 @@ most between neighbouring rungs, so it is densest where dP changes fastest, and 
 the nominal valve maximum while longer pulses still change the settled pressure (a slow wall).  A greedy walk
 picks, from the present pressure, the pulse that fills an unmeasured (valve, on-time, pressure)
 cell, landing where most cells are still open, and keeps the actuator inside the calibrated
-range.  The pressure cells are the table's rows, 2.5 kPa apart: the settled change moves fast
-with the start pressure, more than with the on-time.  The paper's pressures are filled first,
-so a budget that runs out leaves single rows between measured ones.
+range.  The pressure cells are 2.5 kPa apart (every other row of the table): the settled change
+moves fast with the start pressure, more than with the on-time.  The paper's pressures are
+filled first, so a budget that runs out leaves single cells between measured ones.
 """
 
 import math
 from dataclasses import dataclass
 
-from host.invert import rows_pa
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
 
 PAPER_PRESSURES_PA = (0, 2500, 5000, 10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000, 55000)
-FINE_PRESSURES_PA = tuple(int(p) for p in rows_pa())  # the table's rows
+FINE_PRESSURES_PA = tuple(range(0, 55001, 2500))  # every other row of the table
 PAPER_ON_TIMES = 51
 T_MIN_US = 20000
 # The paper's valve maximum on-time per orifice (Sec. IV-B).

@@ -8,6 +8,7 @@ import time
 
 import pytest
 
+from host.invert import E_AXIS, P_AXIS
 from host.samples import read
 from shared.blob import parse
 from tests.targets import ROOT, needs_micropython, needs_wasm, run_micropython, run_wasm
@@ -55,7 +56,7 @@ def test_plots_written(fast_0_9):
 def test_blob_round_trip_cpython(fast_0_9):
     d, _ = fast_0_9
     header, infl, defl = parse((d / "lut.bin").read_bytes())
-    assert (infl.np, infl.ne, defl.np, defl.ne) == (23, 41, 23, 41)
+    assert (infl.np, infl.ne, defl.np, defl.ne) == (P_AXIS[2], E_AXIS[2]) * 2
     assert "plan=fast" in header["meta"]
 
 

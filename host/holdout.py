@@ -48,11 +48,19 @@ def run(rig, lut, n, seed=0, t_min_us=20000, progress=None, t_max_us=None):
         on_us = int(rng.uniform(t_min_us, t_reach))
         s = rig.experiment(valve, on_us, int(p0))
         rig_s += s.rig_ms / 1000.0
-        pred = predicted_dp(lut, s.p_before_pa, valve, on_us)
-        if pred is not None:
-            out.append((s, pred, s.dp_pa - pred))
+        out += judge(lut, [s])
         if progress:
             progress(len(out), n, rig_s)
+    return out
+
+
+def judge(lut, samples):
+    """(sample, predicted_pa, error_pa) for the measured samples the table covers."""
+    out = []
+    for s in samples:
+        pred = predicted_dp(lut, s.p_before_pa, s.valve, s.on_us)
+        if pred is not None:
+            out.append((s, pred, s.dp_pa - pred))
     return out
 
 

@@ -142,48 +142,74 @@ def _calibrate_json(args):
     return json.loads(out)
 
 
-def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
-    """Fast against paper plan: rig time and held-out accuracy (same seed, same held-out pulses).
+FAST_SEEDS = (1, 2, 3)  # plant noise seeds: a chained plan's path, and so its table, follows the noise
 
-    The paper's table stops at its valve maximum; the fast plan's ladder reaches further, so fast
-    is also checked on the paper's range (held-out pulses capped there): the like-for-like figure."""
+
+def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
+    """Fast against paper plan: rig time and held-out accuracy.
+
+    A chain starts each experiment where the last one settled, so sensor noise moves the whole
+    path: the fast plan runs on three plant noise seeds, and the median over them is its figure.
+    Both tables are judged on the same measured pulses (up to the paper's valve maximum, half of
+    them drawn over each table's range).  The fast plan's ladder reaches past the paper's valve
+    maximum, so its own-range figure (the goal at 0.9 mm) is given too."""
     import tempfile
     from concurrent.futures import ThreadPoolExecutor
 
+    from host import holdout as ho
     from host.plans import t_max_for
+    from host.rig import SimRig
+    from shared.lut import Lut
 
     tmp_dir = tempfile.TemporaryDirectory(prefix="pneu-bench-")
     tmp = Path(tmp_dir.name)
-    jobs = [(d, plan, cap) for d in orifices for plan, cap in (("fast", False), ("fast", True), ("paper", False))]
+    jobs = [(d, "paper", 1) for d in orifices] + [(d, "fast", k) for d in orifices for k in FAST_SEEDS]
 
     def one(j):
-        d, plan, cap = j
-        extra = ["--holdout-max-ms", str(t_max_for(d) / 1000)] if cap else []
-        return _calibrate_json(["--orifice", str(d), "--plan", plan, "--holdout", str(holdout), "--seed", "7",
-                                "--out", str(tmp / f"{plan}-{d}-{cap}.bin"), *extra])
+        d, plan, seed = j
+        n = holdout if (plan, seed) == ("fast", FAST_SEEDS[0]) else 0
+        return _calibrate_json(["--orifice", str(d), "--plant-args", json.dumps({"seed": seed}), "--plan", plan,
+                                "--holdout", str(n), "--seed", "7", "--out", str(tmp / f"{plan}-{d}-{seed}.bin")])
 
     with tmp_dir, ThreadPoolExecutor(2) as pool:
         res = dict(zip(jobs, pool.map(one, jobs)))
+        luts = {j: Lut((tmp / f"{j[1]}-{j[0]}-{j[2]}.bin").read_bytes()) for j in jobs}
     lines = ["## Calibration plans (host/calibrate.py --sim), rig time and held-out accuracy", "",
-             f"Held-out: {holdout} random pulses (seed 7), |settled dP - the table's prediction|. Command: "
-             "`python host/calibrate.py --sim --orifice D --plan fast|paper --holdout 200 --seed 7 --json` "
-             "(`--holdout-max-ms` = the paper's valve maximum for the like-for-like row).", "",
-             "| orifice | plan | held-out on-times | experiments | rig time | rig time ratio paper/fast | "
-             "held-out median | held-out p95 |", "|---|---|---|---|---|---|---|---|"]
+             f"Command: `python host/calibrate.py --sim --orifice D --plant-args '{{\"seed\": K}}' --plan fast|paper "
+             f"--json`; the fast plan on plant noise seeds {', '.join(map(str, FAST_SEEDS))} (a chain's path follows "
+             "the noise), the paper's on seed 1. Held-out: |settled dP - the table's prediction| on the same "
+             f"{2 * holdout} measured random pulses for every table (tools/bench.py `plans_section`), on-times up to the "
+             "paper's valve maximum.", "",
+             "| orifice | plan | experiments | rig time | rig time ratio paper/fast | held-out median | held-out p95 |",
+             "|---|---|---|---|---|---|---|"]
+    own = []
     for d in orifices:
-        p = res[(d, "paper", False)]
-        top = f"<= {t_max_for(d) / 1e6:g} s"
-        for name, cap, label in (("fast", False, "its own range"), ("fast", True, top), ("paper", False, top)):
-            r = res[(d, name, cap)]
-            ratio = f"{p['rig_time_s'] / r['rig_time_s']:.1f}x" if name == "fast" else ""
-            lines.append(f"| {d} mm | {name} | {label} | {r['experiments']} | {r['rig_time_s'] / 60:.1f} min | {ratio} | "
-                         f"{r['holdout']['median_kpa']:.3f} kPa | {r['holdout']['p95_kpa']:.3f} kPa |")
-        print("\n".join(lines[-3:]), flush=True)
+        cap = t_max_for(d)
+        paper, first = luts[(d, "paper", 1)], luts[(d, "fast", FAST_SEEDS[0])]
+        pulses = [x[0] for lut in (paper, first) for x in ho.run(SimRig(d), lut, holdout, 7, t_max_us=cap)]
+        figs = {}
+        for j in [(d, "paper", 1)] + [(d, "fast", k) for k in FAST_SEEDS]:
+            figs[j] = ho.summary_kpa(ho.judge(luts[j], pulses))
+        p = res[(d, "paper", 1)]
+        lines.append(f"| {d} mm | paper | {p['experiments']} | {p['rig_time_s'] / 60:.1f} min | | "
+                     f"{figs[(d, 'paper', 1)]['median_kpa']:.3f} kPa | {figs[(d, 'paper', 1)]['p95_kpa']:.3f} kPa |")
+        fast = [(d, "fast", k) for k in FAST_SEEDS]
+        for j in fast:
+            r = res[j]
+            lines.append(f"| {d} mm | fast, seed {j[2]} | {r['experiments']} | {r['rig_time_s'] / 60:.1f} min | "
+                         f"{p['rig_time_s'] / r['rig_time_s']:.1f}x | {figs[j]['median_kpa']:.3f} kPa | "
+                         f"{figs[j]['p95_kpa']:.3f} kPa |")
+        med = {k: statistics.median(figs[j][k] for j in fast) for k in ("median_kpa", "p95_kpa")}
+        ratio = statistics.median(p["rig_time_s"] / res[j]["rig_time_s"] for j in fast)
+        lines.append(f"| {d} mm | **fast, median of seeds** | | | **{ratio:.1f}x** | **{med['median_kpa']:.3f} kPa** | "
+                     f"**{med['p95_kpa']:.3f} kPa** |")
+        h = res[(d, "fast", FAST_SEEDS[0])]["holdout"]
+        own.append(f"{d} mm {h['median_kpa']:.3f} / {h['p95_kpa']:.3f} kPa")
+        print("\n".join(lines[-5:]), flush=True)
     return lines + ["", "Goals at 0.9 mm: median <= 0.3 kPa, p95 <= 1 kPa; fast uses >= 10x less rig time at no worse "
-                    "held-out accuracy. The fast plan's ladder extends past the paper's valve maximum while longer "
-                    "pulses still change the settled pressure, so on its own range its held-out set includes long "
-                    "pulses (seconds of deflation) that the paper plan never calibrates; the rows capped at the "
-                    "paper's valve maximum compare the two tables on the same pulses.", ""]
+                    f"held-out accuracy. On its own range (seed {FAST_SEEDS[0]}, {holdout} pulses of `--holdout "
+                    f"{holdout} --seed 7`, which include the long pulses past the paper's valve maximum), the fast "
+                    "table's median / p95: " + ", ".join(own) + ".", ""]
 
 
 def firmware_section():

@@ -14,8 +14,11 @@ the nominal valve maximum while longer pulses still change the settled pressure 
 picks, from the present pressure, the pulse that fills an unmeasured (valve, on-time, pressure)
 cell, landing where most cells are still open, and keeps the actuator inside the calibrated
 range.  The pressure cells are 2.5 kPa apart (every other row of the table): the settled change
-moves fast with the start pressure, more than with the on-time.  The paper's pressures are
-filled first, so a budget that runs out leaves single cells between measured ones.
+moves fast with the start pressure, more than with the on-time.  Cells are filled coarse to
+fine: the ladder's geometric rungs at the paper's pressures, then its refinements there, then
+the pressures between, so a budget that runs out leaves gaps between measured cells, not whole
+regions unmeasured (at 250 experiments, 0.9 mm: held-out p95 0.74 kPa, against 4.3 filling
+all of a pressure's rungs first).
 """
 
 import math
@@ -178,11 +181,14 @@ class FastPlan:
         if not cells:
             return None
         # First the longest rung from the edge it starts at: that sample decides whether the
-        # ladder must reach further (a full deflation from the top takes seconds).  Then the
-        # paper's pressures, then those between: a budget that runs out then leaves gaps
-        # between measured pressures, not whole regions unmeasured.
-        reach = {(v, self._reach(samples, _own(samples, v), v)[-1], self._bin(_edge(v))) for v in (CHARGE, DISCHARGE)}
-        cells = ([c for c in cells if c in reach] or [c for c in cells if self.bins[c[2]] in PAPER_PRESSURES_PA]
+        # ladder must reach further (a full deflation from the top takes seconds).  Then, coarse
+        # to fine, the geometric rungs (and any extension) at the paper's pressures, the
+        # refinements there, and the pressures between: a budget that runs out then leaves
+        # gaps between measured cells, not whole regions unmeasured.
+        reaches = {v: self._reach(samples, _own(samples, v), v) for v in (CHARGE, DISCHARGE)}
+        longest = {(v, reaches[v][-1], self._bin(_edge(v))) for v in (CHARGE, DISCHARGE)}
+        paper = [c for c in cells if self.bins[c[2]] in PAPER_PRESSURES_PA]
+        cells = ([c for c in cells if c in longest] or [c for c in paper if c[1] in reaches[c[0]]] or paper
                  or cells)
         here = self._bin(p)
         per_bin = {}

@@ -75,6 +75,19 @@ def test_a_fast_plan_cut_short_leaves_only_cells_between_the_paper_pressures():
     assert all(plan.bins[b] not in PAPER_PRESSURES_PA for _, _, b in left)
 
 
+def test_a_fast_plan_cut_shorter_has_measured_the_coarse_rungs_at_the_paper_pressures_first():
+    # Coarse to fine: the geometric rungs (and any extension) at the paper's pressures come
+    # before the refinements there, so a small budget still spans the whole table.
+    plan, rig, samples = FastPlan(900000, budget=350), ToyRig(), []
+    while (req := plan.next_request(samples)) is not None:
+        samples.append(rig.experiment(req.valve, req.on_us))
+    coarse = {v: plan._reach(samples, [s for s in samples if s.valve == v], v) for v in (CHARGE, DISCHARGE)}
+    at_paper = [c for c in plan._open_cells(samples) if plan.bins[c[2]] in PAPER_PRESSURES_PA]
+    assert len(samples) == 350
+    assert [c for c in at_paper if c[1] in coarse[c[0]]] == []
+    assert len([c for c in at_paper if c[1] not in coarse[c[0]]]) > 20  # refinements there still to come
+
+
 def test_a_sparse_rung_leaves_the_rows_between_its_samples_to_its_neighbours():
     full = [sample(CHARGE, t, p0, 1000 + t // 100) for t in (100000, 400000) for p0 in range(0, 55001, 2500)]
     sparse = [sample(CHARGE, 200000, p0, 3000) for p0 in (29000, 39700)]  # 10.7 kPa apart

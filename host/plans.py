@@ -102,7 +102,16 @@ class FastPlan:
             gap, i = max(gaps)
             if gap <= self.gap_pa:
                 break
-            ladder.insert(i + 1, int(round(math.sqrt(ladder[i] * ladder[i + 1]))))
+            a = ladder[i]
+            mid = int(round(math.sqrt(a * ladder[i + 1])))
+            # A midpoint that overruns the range from the edge would never be measured, and the
+            # on-times below it with it: move it towards the shorter rung until it fits.
+            for _ in range(3):
+                shorter = int(round(math.sqrt(a * mid)))
+                if self._feasible(samples, valve, mid, edge) or shorter <= 1.15 * a:
+                    break
+                mid = shorter
+            ladder.insert(i + 1, mid)
         return ladder
 
     def _reach(self, samples, own, valve):

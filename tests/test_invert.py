@@ -112,3 +112,18 @@ def test_a_fast_plan_cut_short_has_tried_its_longest_rung_from_its_edge():
         reach = plan._reach(samples, own, valve)
         assert valve == CHARGE or reach[-1] > 900000  # the toy's slow vent needs rungs past the maximum
         assert any(s.on_us == reach[-1] and abs(s.p_before_pa - edge) <= 3000 for s in own), valve
+
+
+def test_a_refinement_that_would_overrun_the_range_from_the_edge_is_moved_shorter():
+    # The longest charge rung overshoots the range from 0 kPa (as 5 s does through a 0.35 mm
+    # orifice); the midpoint between it and the rung below would too, and would never be
+    # measured, leaving no rung between them.  The refinement moves towards the shorter rung.
+    plan = FastPlan(5000000)
+    dps = {20000: 800, 50000: 2000, 125743: 5000, 316228: 10000, 795271: 21600, 1999999: 38900, 5000000: 92700}
+    plan.base = sorted(dps)
+    samples = [sample(CHARGE, t, 0, dp) for t, dp in dps.items()]
+    ladder = plan._ladder(samples, CHARGE)
+    between = [t for t in ladder if 1999999 < t < 5000000]
+    assert between, ladder
+    assert all(plan._feasible(samples, CHARGE, t, 0) for t in between)
+    assert not plan._feasible(samples, CHARGE, int(math.sqrt(1999999 * 5000000)), 0)  # the plain midpoint

@@ -152,7 +152,8 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
 - **A step just inside the dead zone.** On the stiffer wall at 0.9 mm each step lands a little
   high, so the next 5 kPa step up at 45-55 kPa asks for 4.4-4.6 kPa, just under the charge dead
   zone there (the shortest pulse makes 4.7-5.1 kPa). Left alone, those errors put the drift case
-  over its bound (3.13 kPa SS RMSE against 2.80, measured when the rule below was added). With
+  over its bound (figures in this bullet were measured on an earlier table, when the rule was
+  added: 3.13 kPa SS RMSE against 2.80). With
   ECONOMY a step whose error is within an eighth of the dead zone fires the shortest pulse, which
   lands within that eighth; errors further inside still open nothing. Firing from three quarters
   of the dead zone instead lowered the 0.6 mm small-step SS RMSE (0.61 kPa) but raised its RMSE

@@ -186,7 +186,9 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
     for d in orifices:
         cap = t_max_for(d)
         paper, first = luts[(d, "paper", 1)], luts[(d, "fast", FAST_SEEDS[0])]
-        pulses = [x[0] for lut in (paper, first) for x in ho.run(SimRig(d), lut, holdout, 7, t_max_us=cap)]
+        # Half drawn over each table's range, with different seeds: where both tables reach the
+        # cap, the same seed would draw the same pulses twice.
+        pulses = [x[0] for lut, seed in ((paper, 7), (first, 8)) for x in ho.run(SimRig(d), lut, holdout, seed, t_max_us=cap)]
         figs = {}
         for j in [(d, "paper", 1)] + [(d, "fast", k) for k in FAST_SEEDS]:
             figs[j] = ho.summary_kpa(ho.judge(luts[j], pulses))

@@ -205,7 +205,7 @@ class InversePlus:
         # lands within that eighth, as close as the table's resolution allows anyway.
         z = self.lut.resolution_pa(p_pa, err)
         e = err if err > 0 else -err  # here e < z <= 65535: the products stay small
-        if e == 0 or 8 * e < 7 * z:
+        if 8 * e < 7 * z:
             return 0
         return self.lut.on_time_us(p_pa, z if err > 0 else -z)
 

@@ -153,12 +153,11 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   high, so the next 5 kPa step up at 45-55 kPa asks for 4.4-4.6 kPa, just under the charge dead
   zone there (the shortest pulse makes 4.7-5.1 kPa). Left alone, those errors put the drift case
   over its bound (figures in this bullet were measured on an earlier table, when the rule was
-  added: 3.13 kPa SS RMSE against 2.80). With
-  ECONOMY a step whose error is within an eighth of the dead zone fires the shortest pulse, which
-  lands within that eighth; errors further inside still open nothing. Firing from three quarters
-  of the dead zone instead lowered the 0.6 mm small-step SS RMSE (0.61 kPa) but raised its RMSE
-  above inverse's (2.68 against 2.64): each 2 kPa step at 10-12 kPa then fires, and so does the
-  step back. Adaptation does not learn from
+  added: 3.13 kPa SS RMSE against 2.80). With ECONOMY a step whose error is within an eighth of
+  the dead zone fires the shortest pulse, which lands within that eighth; errors further inside
+  still open nothing. Firing from three quarters of the dead zone instead lowered the 0.6 mm
+  small-step SS RMSE (0.61 kPa) but raised its RMSE above inverse's (2.68 against 2.64): each
+  2 kPa step at 10-12 kPa then fires, and so does the step back. Adaptation does not learn from
   changes within twice the dead zone, so it cannot move this decision.
 - **Adaptation** learns from every clean pulse. A wall relaxes for seconds and the next step
   usually comes first, so a pulse's settled end is extrapolated 1 s after it (Aitken's

@@ -84,16 +84,21 @@ class FastPlan:
         """On-times for a valve: the reach (below), plus midpoints where dP jumps most.
 
         The jump between neighbouring rungs is judged from the samples of exactly those
-        on-times started nearest a mid-range pressure and nearest the range edge."""
+        on-times started nearest a mid-range pressure, each of the paper's pressures and the
+        range edge."""
         own = _own(samples, valve)
         ladder = self._reach(samples, own, valve)
         edge = _edge(valve)
         cap = self.max_rungs + len(ladder) - len(self.base)  # refinements besides any extension
+        # Judged at a mid-range pressure from samples near it, and, from samples started close to
+        # them (the change moves fast with pressure), at each of the paper's pressures (their
+        # rungs are measured first) and at the edge the longest pulses start from.  At 0.35 mm
+        # the steepest jump is in long deflations from 30-40 kPa (7 kPa between 4 and 5 s),
+        # which neither mid-range nor the edge show.
+        judges = ((REFINE_AT_PA, 10000), (edge, 3000)) + tuple((p, 1250) for p in PAPER_PRESSURES_PA)
         while len(ladder) < cap:
             gaps = []
-            # Judged at a mid-range pressure, and at the edge the longest pulses start from (where
-            # only samples started close to it compare: the change there moves fast with pressure).
-            for at, within in ((REFINE_AT_PA, 10000), (edge, 3000)):
+            for at, within in judges:
                 dps = [_nearest_dp(own, t, at, within) for t in ladder]
                 gaps += [(abs(dps[i + 1] - dps[i]), i) for i in range(len(ladder) - 1)
                          if dps[i] is not None and dps[i + 1] is not None and ladder[i + 1] > 1.15 * ladder[i]]
@@ -121,8 +126,8 @@ class FastPlan:
         ladder = list(self.base)
         edge = _edge(valve)
         while ladder[-1] * 2 <= self.cap_us:
-            # Compared from (nearly) the same start: the change there moves fast with pressure.
-            last, prev = _nearest_dp(own, ladder[-1], edge, 3000), _nearest_dp(own, ladder[-2], edge, 3000)
+            # Compared from the edge's cell, where the plan measures the longest rung first.
+            last, prev = self._edge_dp(own, ladder[-1], edge), self._edge_dp(own, ladder[-2], edge)
             if last is None or prev is None or abs(last) >= 0.9 * (RANGE_PA[1] - RANGE_PA[0]):
                 break
             if abs(last) - abs(prev) < self.gap_pa:
@@ -132,6 +137,14 @@ class FastPlan:
             longer = ladder[-1] * 2
             ladder.append(longer if self._feasible(samples, valve, longer, edge) else int(longer / math.sqrt(2)))
         return ladder
+
+    def _edge_dp(self, own, on_us, edge):
+        """dP of the sample of this on-time started in the edge's cell, nearest the edge.  A chain
+        can end above the range, and the top cell holds those starts too: were they not
+        compared here, the plan would count the cell filled, and the reach would never grow."""
+        b = self._bin(edge)
+        cands = [s for s in own if s.on_us == on_us and self._bin(s.p_before_pa) == b]
+        return min(cands, key=lambda s: abs(s.p_before_pa - edge)).dp_pa if cands else None
 
     def _bin(self, p_pa):
         return min(range(len(self.bins)), key=lambda i: abs(self.bins[i] - p_pa))
@@ -163,7 +176,7 @@ class FastPlan:
         return by_t[b] * on_us / b
 
     def _feasible(self, samples, valve, on_us, p_pa):
-        if valve == DISCHARGE and p_pa < 1500:
+        if valve == DISCHARGE and self._bin(p_pa) == 0:  # nothing left to vent
             return False
         dp = self._predict(samples, valve, on_us, p_pa)
         if dp is None:

@@ -101,17 +101,27 @@ def test_a_sparse_rung_leaves_the_rows_between_its_samples_to_its_neighbours():
     assert not np.isnan(grid[told, k]).any()
 
 
-def test_a_fast_plan_cut_short_has_tried_its_longest_rung_from_its_edge():
+def test_a_fast_plan_measures_its_longest_rung_from_its_edge_first():
     # That sample decides whether the ladder must reach further; a full vent takes seconds.
-    plan, rig, samples = FastPlan(900000, budget=250), ToyRig(), []
+    # Each rung the reach adds is measured from its edge's cell within a few experiments.
+    plan, rig, samples = FastPlan(900000, budget=300), ToyRig(), []
+    since, waits = {}, []  # valve -> (its longest rung, when it became the longest, measured)
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us))
+        for valve, edge in ((CHARGE, 0), (DISCHARGE, 55000)):
+            own = [s for s in samples if s.valve == valve]
+            longest = plan._reach(samples, own, valve)[-1]
+            if since.get(valve, (None,))[0] != longest:
+                since[valve] = (longest, len(samples), False)
+            rung, at, done = since[valve]
+            if not done and any(s.on_us == rung and plan._bin(s.p_before_pa) == plan._bin(edge) for s in own):
+                since[valve] = (rung, at, True)
+                waits.append(len(samples) - at)
+            elif not done:
+                assert len(samples) - at <= 15, (valve, rung, at)
     assert plan._open_cells(samples)  # the budget ran out first
-    for valve, edge in ((CHARGE, 0), (DISCHARGE, 55000)):
-        own = [s for s in samples if s.valve == valve]
-        reach = plan._reach(samples, own, valve)
-        assert valve == CHARGE or reach[-1] > 900000  # the toy's slow vent needs rungs past the maximum
-        assert any(s.on_us == reach[-1] and abs(s.p_before_pa - edge) <= 3000 for s in own), valve
+    assert since[DISCHARGE][0] > 900000  # the toy's slow vent needs rungs past the maximum
+    assert len(waits) >= 4, waits  # the reach grew, and was measured, more than once
 
 
 def test_a_refinement_that_would_overrun_the_range_from_the_edge_is_moved_shorter():
@@ -127,3 +137,15 @@ def test_a_refinement_that_would_overrun_the_range_from_the_edge_is_moved_shorte
     assert between, ladder
     assert all(plan._feasible(samples, CHARGE, t, 0) for t in between)
     assert not plan._feasible(samples, CHARGE, int(math.sqrt(1999999 * 5000000)), 0)  # the plain midpoint
+
+
+def test_a_jump_seen_only_at_a_paper_pressure_is_refined():
+    # At 0.35 mm long deflations from 30-40 kPa jump 7 kPa between the 4 s and 5 s rungs,
+    # while from mid-range and from the top both vent about as far: the jump is judged at the
+    # paper's pressures too.
+    plan = FastPlan(5000000)
+    plan.base = [20000, 100000, 500000, 1000000, 2000000, 4000000, 5000000]
+    samples = [sample(DISCHARGE, t, p0, -20000) for t in plan.base for p0 in (25000, 55000)]
+    samples += [sample(DISCHARGE, t, 35000, -27000 if t == 5000000 else -20000) for t in plan.base]
+    ladder = plan._ladder(samples, DISCHARGE)
+    assert [t for t in ladder if 4000000 < t < 5000000], ladder

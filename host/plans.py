@@ -36,6 +36,7 @@ PAPER_T_MAX_US = {0.35: 5000000, 0.6: 900000, 0.9: 400000}
 DEFAULT_T_MAX_US = 5000000
 RANGE_PA = (0, 55000)
 REFINE_AT_PA = 25000
+EDGE_PA = 3000  # samples started this close to the range's edge compare as started there
 CAP_US = 6000000  # the firmware's default maximum on-time
 
 
@@ -95,7 +96,7 @@ class FastPlan:
         # rungs are measured first) and at the edge the longest pulses start from.  At 0.35 mm
         # the steepest jump is in long deflations from 30-40 kPa (7 kPa between 4 and 5 s),
         # which neither mid-range nor the edge show.
-        judges = ((REFINE_AT_PA, 10000), (edge, 3000)) + tuple((p, 1250) for p in PAPER_PRESSURES_PA)
+        judges = ((REFINE_AT_PA, 10000), (edge, EDGE_PA)) + tuple((p, 1250) for p in PAPER_PRESSURES_PA)
         while len(ladder) < cap:
             gaps = []
             for at, within in judges:
@@ -126,8 +127,8 @@ class FastPlan:
         ladder = list(self.base)
         edge = _edge(valve)
         while ladder[-1] * 2 <= self.cap_us:
-            # Compared from the edge's cell, where the plan measures the longest rung first.
-            last, prev = self._edge_dp(own, ladder[-1], edge), self._edge_dp(own, ladder[-2], edge)
+            # Compared from (nearly) the same start: the change there moves fast with pressure.
+            last, prev = _nearest_dp(own, ladder[-1], edge, EDGE_PA), _nearest_dp(own, ladder[-2], edge, EDGE_PA)
             if last is None or prev is None or abs(last) >= 0.9 * (RANGE_PA[1] - RANGE_PA[0]):
                 break
             if abs(last) - abs(prev) < self.gap_pa:
@@ -138,15 +139,12 @@ class FastPlan:
             ladder.append(longer if self._feasible(samples, valve, longer, edge) else int(longer / math.sqrt(2)))
         return ladder
 
-    def _edge_dp(self, own, on_us, edge):
-        """dP of the sample of this on-time started in the edge's cell, nearest the edge.  A chain
-        can end above the range, and the top cell holds those starts too: were they not
-        compared here, the plan would count the cell filled, and the reach would never grow."""
-        b = self._bin(edge)
-        cands = [s for s in own if s.on_us == on_us and self._bin(s.p_before_pa) == b]
-        return min(cands, key=lambda s: abs(s.p_before_pa - edge)).dp_pa if cands else None
-
     def _bin(self, p_pa):
+        """The pressure cell of p_pa.  A chain can end above the range: the top cell stops where
+        the reach stops comparing samples with the edge, or the plan would count a cell filled
+        by a sample the reach cannot use, and the reach would never grow.  Above it, None."""
+        if p_pa > RANGE_PA[1] + EDGE_PA:
+            return None
         return min(range(len(self.bins)), key=lambda i: abs(self.bins[i] - p_pa))
 
     def _predict(self, samples, valve, on_us, p_pa):

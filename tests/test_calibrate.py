@@ -9,8 +9,11 @@ import time
 import pytest
 
 from host.invert import E_AXIS, P_AXIS
+from host.rig import SimRig
 from host.samples import read
 from shared.blob import parse
+from shared.lut import Lut
+from shared.valves import CHARGE, DISCHARGE
 from tests.targets import ROOT, needs_micropython, needs_wasm, run_micropython, run_wasm
 
 CAL = [sys.executable, "host/calibrate.py"]
@@ -36,6 +39,17 @@ def test_fast_calibration_meets_accuracy_goals(fast_0_9):
     assert h["median_kpa"] <= 0.3, h
     assert h["p95_kpa"] <= 1.0, h
     assert summary["experiments"] > 100 and summary["rig_time_s"] > 100
+
+
+def test_the_fast_table_reaches_across_the_range(fast_0_9):
+    # The large-step signal's widest steps, 5 -> 50 kPa and back, in one pulse each.  The vent
+    # lies past the paper's valve maximum; a reach that stopped growing too soon once sent it
+    # for 800 ms, and it settled at 21 kPa.
+    d, _ = fast_0_9
+    lut, rig = Lut((d / "lut.bin").read_bytes()), SimRig(0.9)
+    for valve, p0, err in ((CHARGE, 5000, 45000), (DISCHARGE, 50000, -45000)):
+        s = rig.experiment(valve, lut.on_time_us(p0, err), p0)
+        assert abs(s.p_before_pa - p0) <= 500 and abs(s.p_after_pa - (p0 + err)) <= 2000, (valve, s)
 
 
 def test_raw_samples_kept_with_metadata(fast_0_9):

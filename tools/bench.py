@@ -142,17 +142,18 @@ def _calibrate_json(args):
     return json.loads(out)
 
 
-FAST_SEEDS = (1, 2, 3)  # plant noise seeds: a chained plan's path, and so its table, follows the noise
+SEEDS = (1, 2, 3)  # plant noise seeds: a chained plan's path, and so its table, follows the noise
 
 
 def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
     """Fast against paper plan: rig time and held-out accuracy.
 
     A chain starts each experiment where the last one settled, so sensor noise moves the whole
-    path: the fast plan runs on three plant noise seeds, and the median over them is its figure.
-    Both tables are judged on the same measured pulses (up to the paper's valve maximum, half of
-    them drawn over each table's range).  The fast plan's ladder reaches past the paper's valve
-    maximum, so its own-range figure (the goal at 0.9 mm) is given too."""
+    path, and every table carries its own noise: both plans run on three plant noise seeds, and
+    the median over them is each one's figure.  All tables are judged on the same measured
+    pulses (up to the paper's valve maximum, half of them drawn over each plan's first table's
+    range).  The fast plan's ladder reaches past the paper's valve maximum, so its own-range
+    figure (the goal at 0.9 mm) is given too."""
     import tempfile
     from concurrent.futures import ThreadPoolExecutor
 
@@ -163,11 +164,11 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
 
     tmp_dir = tempfile.TemporaryDirectory(prefix="pneu-bench-")
     tmp = Path(tmp_dir.name)
-    jobs = [(d, "paper", 1) for d in orifices] + [(d, "fast", k) for d in orifices for k in FAST_SEEDS]
+    jobs = [(d, plan, k) for d in orifices for plan in ("paper", "fast") for k in SEEDS]
 
     def one(j):
         d, plan, seed = j
-        n = holdout if (plan, seed) == ("fast", FAST_SEEDS[0]) else 0
+        n = holdout if (plan, seed) == ("fast", SEEDS[0]) else 0
         return _calibrate_json(["--orifice", str(d), "--plant-args", json.dumps({"seed": seed}), "--plan", plan,
                                 "--holdout", str(n), "--seed", "7", "--out", str(tmp / f"{plan}-{d}-{seed}.bin")])
 
@@ -176,8 +177,8 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
         luts = {j: Lut((tmp / f"{j[1]}-{j[0]}-{j[2]}.bin").read_bytes()) for j in jobs}
     lines = ["## Calibration plans (host/calibrate.py --sim), rig time and held-out accuracy", "",
              f"Command: `python host/calibrate.py --sim --orifice D --plant-args '{{\"seed\": K}}' --plan fast|paper "
-             f"--json`; the fast plan on plant noise seeds {', '.join(map(str, FAST_SEEDS))} (a chain's path follows "
-             "the noise), the paper's on seed 1. Held-out: |settled dP - the table's prediction| on the same "
+             f"--json`, each plan on plant noise seeds {', '.join(map(str, SEEDS))} (a chain's path follows the noise, "
+             "and every table carries its own). Held-out: |settled dP - the table's prediction| on the same "
              f"{2 * holdout} measured random pulses for every table (tools/bench.py `plans_section`), on-times up to the "
              "paper's valve maximum.", "",
              "| orifice | plan | experiments | rig time | rig time ratio paper/fast | held-out median | held-out p95 |",
@@ -185,31 +186,29 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
     own = []
     for d in orifices:
         cap = t_max_for(d)
-        paper, first = luts[(d, "paper", 1)], luts[(d, "fast", FAST_SEEDS[0])]
-        # Half drawn over each table's range, with different seeds: where both tables reach the
+        first = {plan: luts[(d, plan, SEEDS[0])] for plan in ("paper", "fast")}
+        # Half drawn over each plan's range, with different seeds: where both tables reach the
         # cap, the same seed would draw the same pulses twice.
-        pulses = [x[0] for lut, seed in ((paper, 7), (first, 8)) for x in ho.run(SimRig(d), lut, holdout, seed, t_max_us=cap)]
-        figs = {}
-        for j in [(d, "paper", 1)] + [(d, "fast", k) for k in FAST_SEEDS]:
-            figs[j] = ho.summary_kpa(ho.judge(luts[j], pulses))
-        p = res[(d, "paper", 1)]
-        lines.append(f"| {d} mm | paper | {p['experiments']} | {p['rig_time_s'] / 60:.1f} min | | "
-                     f"{figs[(d, 'paper', 1)]['median_kpa']:.3f} kPa | {figs[(d, 'paper', 1)]['p95_kpa']:.3f} kPa |")
-        fast = [(d, "fast", k) for k in FAST_SEEDS]
-        for j in fast:
-            r = res[j]
-            lines.append(f"| {d} mm | fast, seed {j[2]} | {r['experiments']} | {r['rig_time_s'] / 60:.1f} min | "
-                         f"{p['rig_time_s'] / r['rig_time_s']:.1f}x | {figs[j]['median_kpa']:.3f} kPa | "
-                         f"{figs[j]['p95_kpa']:.3f} kPa |")
-        med = {k: statistics.median(figs[j][k] for j in fast) for k in ("median_kpa", "p95_kpa")}
-        ratio = statistics.median(p["rig_time_s"] / res[j]["rig_time_s"] for j in fast)
-        lines.append(f"| {d} mm | **fast, median of seeds** | | | **{ratio:.1f}x** | **{med['median_kpa']:.3f} kPa** | "
-                     f"**{med['p95_kpa']:.3f} kPa** |")
-        h = res[(d, "fast", FAST_SEEDS[0])]["holdout"]
+        pulses = [x[0] for plan, seed in (("paper", 7), ("fast", 8))
+                  for x in ho.run(SimRig(d), first[plan], holdout, seed, t_max_us=cap)]
+        figs = {j: ho.summary_kpa(ho.judge(luts[j], pulses)) for j in jobs if j[0] == d}
+        paper_s = statistics.median(res[(d, "paper", k)]["rig_time_s"] for k in SEEDS)
+        for plan in ("paper", "fast"):
+            runs = [(d, plan, k) for k in SEEDS]
+            for j in runs:
+                r = res[j]
+                ratio = f"{paper_s / r['rig_time_s']:.1f}x" if plan == "fast" else ""
+                lines.append(f"| {d} mm | {plan}, seed {j[2]} | {r['experiments']} | {r['rig_time_s'] / 60:.1f} min | "
+                             f"{ratio} | {figs[j]['median_kpa']:.3f} kPa | {figs[j]['p95_kpa']:.3f} kPa |")
+            med = {k: statistics.median(figs[j][k] for j in runs) for k in ("median_kpa", "p95_kpa")}
+            ratio = f"**{statistics.median(paper_s / res[j]['rig_time_s'] for j in runs):.1f}x**" if plan == "fast" else ""
+            lines.append(f"| {d} mm | **{plan}, median of seeds** | | | {ratio} | **{med['median_kpa']:.3f} kPa** | "
+                         f"**{med['p95_kpa']:.3f} kPa** |")
+        h = res[(d, "fast", SEEDS[0])]["holdout"]
         own.append(f"{d} mm {h['median_kpa']:.3f} / {h['p95_kpa']:.3f} kPa")
-        print("\n".join(lines[-5:]), flush=True)
+        print("\n".join(lines[-8:]), flush=True)
     return lines + ["", "Goals at 0.9 mm: median <= 0.3 kPa, p95 <= 1 kPa; fast uses >= 10x less rig time at no worse "
-                    f"held-out accuracy. On its own range (seed {FAST_SEEDS[0]}, {holdout} pulses of `--holdout "
+                    f"held-out accuracy. On its own range (seed {SEEDS[0]}, {holdout} pulses of `--holdout "
                     f"{holdout} --seed 7`, which include the long pulses past the paper's valve maximum), the fast "
                     "table's median / p95: " + ", ".join(own) + ".", ""]
 

@@ -27,7 +27,9 @@ RESULTS = ROOT / "results"
 ORIFICES = (0.35, 0.6, 0.9)
 SIGNALS = ("large-step", "small-step", "dynamic")
 CONTROLLERS = ("hysteresis", "inverse", "pid-pwm", "oracle")
-BOARD_BUDGET = 150  # experiments of the over-serial calibration (a quick plan; the in-process one is full)
+# Experiments of the over-serial calibration: a quick plan (the in-process one is full).  At 150 the
+# long vents (up to 3.2 s at 0.9 mm) are measured only from the top, and held-out p95 was 2-6 kPa.
+BOARD_BUDGET = 200
 
 # The paper's Table II: (RMSE, SS RMSE, switches) per orifice, signal, controller.
 PAPER = {
@@ -198,7 +200,8 @@ def write_table(results, board):
                          f"{h.get('median_kpa', float('nan')):.2f} kPa, p95 {h.get('p95_kpa', float('nan')):.2f} kPa), "
                          f"given the table, and stepped from 5 to {st['target_kpa']:.0f} kPa: it settled at "
                          f"{fmt(st['final_kpa'])} kPa with {st['pulses']} pulse(s). Wall time {board['wall_s']:.0f} s. "
-                         f"This is a quick plan (a third of the full one, {h.get('n', 0)} held-out pulses): its "
+                         f"This is a quick plan ({c['experiments']} of the full plan's 500 experiments, {h.get('n', 0)} held-out "
+                         "pulses): its "
                          "table is coarse at long pulses, and the held-out p95 shows it; the full plan's figures "
                          "are in BENCHMARKS.md.")
         lines.append("")

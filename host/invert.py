@@ -11,7 +11,9 @@ the nearest samples up to FAR_PA away.  Along each row, dP(t_on) is made monoton
 isotonic regression (pool-adjacent-violators), then inverted onto the uniform error axis by
 linear interpolation.  The change of the shortest on-time is the row's dead zone; errors below
 it keep the shortest on-time in the cells (the lookup returns 0 there).  Beyond the largest
-measured change the on-time is extrapolated along the last segment, up to the valve maximum.
+measured change the on-time is extrapolated along the last segment, up to the valve maximum;
+a row whose change stopped growing (vented to the floor) answers larger errors with the
+shortest on-time that gets there.
 """
 
 from dataclasses import dataclass
@@ -32,6 +34,7 @@ SPAN_PA = 7500  # them this far apart; a row interpolates other on-times from it
 FAR_PA = 7500  # on-time, and past its first or last takes the nearest samples up to this far
 SECANT_PA = 2000  # a slope to extrapolate along spans at least this much (noise stays small)
 UNREACHABLE_PA = 65535
+SATURATED_PA = 200  # a row's change that grows less than this has stopped growing
 
 
 class InversionError(ValueError):
@@ -178,6 +181,14 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
         slope = (t[-1] - t[-2]) / max(d[-1] - d[-2], 1e-3)
         beyond = np.minimum(t[-1] + (errors - d[-1]) * slope, t_max_us)
         cells[g] = np.where(errors <= d[-1], inside, np.maximum(beyond, t[-1]))
+        # A row whose change stopped growing over the last doubling of the on-time (vented to
+        # the floor) answers any larger error with the shortest on-time that gets there, not
+        # the valve maximum: the lookup interpolates between rows, and a neighbour's 5 s vent
+        # stretched this row's sub-second ones (from 5.6 kPa, 750 ms was read as -4.3 kPa,
+        # not the -5.5 it makes).
+        half = min(np.searchsorted(t, t[-1] / 2), len(t) - 2)
+        if d[-1] - d[half] < SATURATED_PA:
+            cells[g] = np.minimum(cells[g], t[np.argmax(d >= d[-1] - SATURATED_PA)])
         cells[g] = np.maximum(cells[g], t_min)
     if not known.any() or np.all(dead >= UNREACHABLE_PA):
         raise InversionError(f"{'charge' if valve == CHARGE else 'discharge'} valve: the settled pressure does not "

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from host.invert import SECANT_PA, extend, forward_grid, pava, rows_pa
+from host.invert import E_AXIS, SECANT_PA, extend, forward_grid, invert_valve, pava, rows_pa
 from host.plans import PAPER_PRESSURES_PA, FastPlan
 from host.rig import Sample
 from shared.valves import CHARGE, DISCHARGE
@@ -50,6 +50,22 @@ def test_deflation_rows_below_the_samples_scale_with_their_pressure():
             # A change copied from 9 kPa would be too large for a row at 2.5-7.5 kPa.
             assert abs(grid[g, k] - abs(vent(rows[g], t))) < 30, (t, rows[g], grid[g, k])
             assert grid[g, k] <= rows[g]
+
+
+def test_a_row_vented_to_the_floor_answers_larger_errors_with_the_pulse_that_gets_there():
+    # Past the shortest vent that reaches the floor, longer ones change nothing: larger errors
+    # get that on-time, not the valve maximum, which the lookup would blend into the next row.
+    times = (20000, 100000, 200000, 400000, 800000, 1600000, 3200000)
+    samples = [sample(DISCHARGE, t, p0, vent(p0, t)) for t in times for p0 in range(0, 55001, 2500)]
+    table = invert_valve(samples, DISCHARGE, 5000000)
+    errors = E_AXIS[0] + E_AXIS[1] * np.arange(E_AXIS[2])
+    g = list(rows_pa()).index(5000)
+    row = table.cells_us[g]
+    assert np.all(np.diff(row) >= 0)
+    assert np.all(row[errors > 5000] == 800000), row  # 0.8 s leaves 92 Pa, under SATURATED_PA
+    # A vent ten times slower still grows from 1.6 to 3.2 s: past it, on to the valve maximum.
+    slow = [sample(DISCHARGE, t, p0, vent(p0, t / 10)) for t in times for p0 in range(0, 55001, 2500)]
+    assert invert_valve(slow, DISCHARGE, 5000000).cells_us[g].max() == 5000000
 
 
 class ToyRig:

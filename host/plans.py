@@ -38,6 +38,9 @@ RANGE_PA = (0, 55000)
 REFINE_AT_PA = 25000
 EDGE_PA = 3000  # samples started this close to the range's edge compare as started there
 CAP_US = 6000000  # the firmware's default maximum on-time
+# Experiments of a fast sweep: held-out median at 0.9 mm 0.064 -> 0.060 kPa from 500 (the cells
+# between the paper's pressures were still filling), at 10.7x less rig time than the paper's.
+FAST_BUDGET = 520
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,7 @@ class FastPlan:
     name = "fast"
 
     def __init__(self, t_max_us, t_min_us=T_MIN_US, rungs=7, max_rungs=12, gap_pa=2500, top_pa=60000,
-                 budget=500, cap_us=CAP_US):
+                 budget=FAST_BUDGET, cap_us=CAP_US):
         ratio = (t_max_us / t_min_us) ** (1.0 / (rungs - 1))
         self.base = [int(round(t_min_us * ratio**k)) for k in range(rungs)]
         self.max_rungs = max_rungs

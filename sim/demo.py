@@ -19,6 +19,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from host.plans import FAST_BUDGET
 from shared.lut import Lut
 from sim.evaluate import calibrated_lut, evaluate
 
@@ -200,9 +201,9 @@ def write_table(results, board):
                          f"{h.get('median_kpa', float('nan')):.2f} kPa, p95 {h.get('p95_kpa', float('nan')):.2f} kPa), "
                          f"given the table, and stepped from 5 to {st['target_kpa']:.0f} kPa: it settled at "
                          f"{fmt(st['final_kpa'])} kPa with {st['pulses']} pulse(s). Wall time {board['wall_s']:.0f} s. "
-                         f"This is a quick plan ({c['experiments']} of the full plan's 500 experiments, {h.get('n', 0)} held-out "
-                         "pulses): its "
-                         "table is coarse at long pulses, and the held-out p95 shows it; the full plan's figures "
+                         f"This is a quick plan ({c['experiments']} of the full plan's {FAST_BUDGET} experiments, "
+                         f"{h.get('n', 0)} held-out pulses): its table is coarse at long pulses, and the held-out "
+                         "p95 shows it; the full plan's figures "
                          "are in BENCHMARKS.md.")
         lines.append("")
     (RESULTS / "TABLE.md").write_text("\n".join(lines) + "\n")

@@ -17,8 +17,8 @@ range.  The pressure cells are 2.5 kPa apart (every other row of the table): the
 moves fast with the start pressure, more than with the on-time.  Cells are filled coarse to
 fine: the ladder's geometric rungs at the paper's pressures, then its refinements there, then
 the pressures between, so a budget that runs out leaves gaps between measured cells, not whole
-regions unmeasured (at 250 experiments, 0.9 mm: held-out p95 0.74 kPa, against 4.3 filling
-all of a pressure's rungs first).
+regions unmeasured (when this order came in, at 250 experiments, 0.9 mm: held-out p95 0.74 kPa,
+against 4.3 filling all of a pressure's rungs first).
 """
 
 import math

@@ -203,8 +203,7 @@ def write_table(results, board):
                          f"{fmt(st['final_kpa'])} kPa with {st['pulses']} pulse(s). Wall time {board['wall_s']:.0f} s. "
                          f"This is a quick plan ({c['experiments']} of the full plan's {FAST_BUDGET} experiments, "
                          f"{h.get('n', 0)} held-out pulses): its table is coarse at long pulses, and the held-out "
-                         "p95 shows it; the full plan's figures "
-                         "are in BENCHMARKS.md.")
+                         "p95 shows it; the full plan's figures are in BENCHMARKS.md.")
         lines.append("")
     (RESULTS / "TABLE.md").write_text("\n".join(lines) + "\n")
     return lines

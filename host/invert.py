@@ -87,6 +87,10 @@ def rows_pa(p_axis=P_AXIS):
     return p0 + dp * np.arange(n)
 
 
+def errors_pa(e_axis=E_AXIS):
+    return rows_pa(e_axis)  # the same (start, step, points) axis
+
+
 def forward_grid(samples, valve, p_axis=P_AXIS):
     """(on-times, rows x on-times |dP| with NaN where unknown, counts) for one valve."""
     rows = rows_pa(p_axis)
@@ -159,8 +163,8 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
     times, grid, weights = forward_grid(samples, valve, p_axis)
     if len(times) < 2:
         raise InversionError(f"{'charge' if valve == CHARGE else 'discharge'} valve: fewer than 2 on-times measured")
-    e0, de, ne = e_axis
-    errors = e0 + de * np.arange(ne)
+    errors = errors_pa(e_axis)
+    ne = len(errors)
     t_min = times[0]
     cells = np.full((grid.shape[0], ne), t_min)
     dead = np.full(grid.shape[0], float(UNREACHABLE_PA))

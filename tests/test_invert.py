@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from host.invert import E_AXIS, SECANT_PA, extend, forward_grid, invert_valve, pava, rows_pa
+from host.invert import SECANT_PA, errors_pa, extend, forward_grid, invert_valve, pava, rows_pa
 from host.plans import PAPER_PRESSURES_PA, FastPlan
 from host.rig import Sample
 from shared.valves import CHARGE, DISCHARGE
@@ -58,7 +58,7 @@ def test_a_row_vented_to_the_floor_answers_larger_errors_with_the_pulse_that_get
     times = (20000, 100000, 200000, 400000, 800000, 1600000, 3200000)
     samples = [sample(DISCHARGE, t, p0, vent(p0, t)) for t in times for p0 in range(0, 55001, 2500)]
     table = invert_valve(samples, DISCHARGE, 5000000)
-    errors = E_AXIS[0] + E_AXIS[1] * np.arange(E_AXIS[2])
+    errors = errors_pa()
     g = list(rows_pa()).index(5000)
     row = table.cells_us[g]
     assert np.all(np.diff(row) >= 0)

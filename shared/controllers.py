@@ -19,7 +19,7 @@ DEFAULTS = {
     "band_infl_pa": 14420,
     "band_defl_pa": 6560,
     "plus_opts": ALL,  # inverse-plus: the refinements switched on (bits of shared/inverse_plus.py)
-    "lead_us": 35000,  # inverse-plus TRACK: aim this far ahead on a moving reference
+    "lead_us": 15000,  # inverse-plus TRACK: aim this far ahead on a moving reference (+ dwell/3 with ECONOMY)
     "dwell_us": 60000,  # inverse-plus ECONOMY: least time between pulses on a moving reference
     "adapt_step": 64,  # inverse-plus ADAPT: largest relative table step, in 1/256 (<= 256)
 }

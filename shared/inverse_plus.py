@@ -7,8 +7,10 @@
 #             last pulse's relaxation ends, not from the reading still on its way.  At rest it
 #             follows a creeping reference and tops up a leak (twice the resolution).
 #   TRACK     on a moving reference (slope from the reference itself), aim lead_us ahead, where
-#             the reference will be when the pulse's effect lands; do not wait for relaxation
-#             between pulses, and let an open pulse's length follow the error every period.
+#             the reference will be when the pulse's effect lands, and with ECONOMY a third of
+#             dwell_us further (the pulse must carry the pressure through part of the wait before
+#             the next may open); do not wait for relaxation between pulses, and let an open
+#             pulse's length follow the error every period.
 #   ADAPT     every undisturbed pulse updates the table in RAM (shared/adapt.py) with its
 #             settled change: measured once it settles, or, since a wall relaxes for seconds
 #             and the next step often comes first, extrapolated 1 s after the pulse from three
@@ -54,13 +56,13 @@ _RELAX = const(1)
 
 
 class InversePlus:
-    def __init__(self, lut, safety, opts=ALL, period_us=10000, lead_us=35000, dwell_us=60000, adapt_step=64):
+    def __init__(self, lut, safety, opts=ALL, period_us=10000, lead_us=15000, dwell_us=60000, adapt_step=64):
         self.lut = lut
         self.safety = safety
         self.opts = opts
         self.period_us = period_us
-        self.lead_us = lead_us
         self.dwell_us = dwell_us
+        self.lead_ms = (lead_us + (dwell_us // 3 if opts & ECONOMY else 0)) // 1000
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
         # adaptation writes into the table: only a LUT read from a bytearray can take it
         self.adapter = Adapter(lut, adapt_step) if opts & ADAPT and isinstance(lut.data, bytearray) else None
@@ -255,7 +257,7 @@ class InversePlus:
     def _aim(self, ref_pa, p_pa):
         if not self.opts & TRACK:
             return ref_pa
-        return ref_pa + self.slope * (self.lead_us // 1000) // 1000
+        return ref_pa + self.slope * self.lead_ms // 1000
 
     def update(self, now_us, p_pa, ref_pa):
         if self.primed:

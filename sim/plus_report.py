@@ -28,6 +28,7 @@ DRIFTS = (("nominal", None), ("supply 70 kPa", {"supply_kpa": 70}), ("30 % stiff
 
 NO_ADAPT = ALL & ~dict(OPTION_NAMES)["adapt"]
 NO_SUPPLY = ALL & ~dict(OPTION_NAMES)["supply"]
+NO_ECONOMY = ALL & ~dict(OPTION_NAMES)["economy"]
 
 
 def _job(job):
@@ -39,7 +40,7 @@ def _job(job):
     return job, res
 
 
-def run_all(progress):
+def all_jobs():
     jobs = []
     for o in ORIFICES:
         for s in SIGNALS:
@@ -50,13 +51,22 @@ def run_all(progress):
         for _, args in DRIFTS:
             for opts in (ALL, NO_ADAPT, NO_SUPPLY):
                 jobs.append(("drift", o, "small-step", "inverse-plus", opts, args))
+    return jobs
+
+
+def key(job):
+    return job[:5] + (json.dumps(job[5]),)
+
+
+def run_all(progress):
+    jobs = all_jobs()
     for o in ORIFICES:
         calibrated_lut(o, None, None, progress)  # once, before the workers need it
     out = {}
     t0 = time.time()
     with ProcessPoolExecutor(2) as ex:
         for k, (job, res) in enumerate(ex.map(_job, jobs), 1):
-            out[job[:5] + (json.dumps(job[5]),)] = res
+            out[key(job)] = res
             progress(f"[{k}/{len(jobs)}] {job[0]} {job[1]} mm {job[2]} {job[3]} opts={job[4]} "
                      f"-> RMSE {res['rmse_kpa']:.2f}, SS {res['ss_rmse_kpa']:.2f}, {res['switches']} switches "
                      f"({time.time() - t0:.0f} s)")
@@ -64,7 +74,7 @@ def run_all(progress):
 
 
 def report(out):
-    get_ = lambda kind, o, s, c, opts=ALL, args=None: out[(kind, o, s, c, opts, json.dumps(args))]  # noqa: E731
+    get_ = lambda kind, o, s, c, opts=ALL, args=None: out[key((kind, o, s, c, opts, args))]  # noqa: E731
     lines = ["# inverse-plus (issue #7)", "", "Made by `python -m sim.plus_report --out results/PLUS.md`. Tables are "
              "calibrated in-process (fast plan) on the nominal plant; RMSE and SS RMSE in kPa.", ""]
     checks = []
@@ -119,7 +129,9 @@ def report(out):
     figures = {f"{k}{tag}": v for o, tag in ((0.6, "6"), (0.9, "9")) for k, v in (
         ("inv", dyn[o]["inverse"]["rmse_kpa"]), ("n_inv", dyn[o]["inverse"]["switches"]),
         ("p", dyn[o]["inverse-plus"]["rmse_kpa"]), ("n_p", dyn[o]["inverse-plus"]["switches"]),
-        ("bound", 2 * dyn[o]["hysteresis"]["switches"]))}
+        ("bound", 2 * dyn[o]["hysteresis"]["switches"]),
+        ("e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["rmse_kpa"]),
+        ("n_e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["switches"]))}
     figures["zig9"] = 4950 / (figures["bound9"] * 12 ** 0.5)
     return lines + ["", FINDINGS.format(**figures)]
 
@@ -148,7 +160,10 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   against inverse's {inv6:.2f} ({n_inv6} openings); on that earlier table the grid's nearest point
   to both was 1.34 kPa with 874 openings (lead 28 ms, dwell 50 ms): the decisions come every 10 ms,
   so the openings step from ~870 to ~775 between dwells of 50 and 55 ms and nothing lies between.
-  The ablation rows show the trade: without ECONOMY the RMSE is lower and the openings double.
+  The ablation rows show the trade: without ECONOMY (no dwell, so each pulse aims only 15 ms
+  ahead) the RMSE is {e6:.2f} / {e9:.2f} kPa at 0.6 / 0.9 mm, below inverse's, with {n_e6} / {n_e9}
+  openings, fewer than inverse's and about twice inverse-plus'. Where accuracy matters more than
+  valve life, switch ECONOMY off.
 - **A step just inside the dead zone.** On the stiffer wall at 0.9 mm each step lands a little
   high, so the next 5 kPa step up at 45-55 kPa asks for 4.4-4.6 kPa, just under the charge dead
   zone there (the shortest pulse makes 4.7-5.1 kPa). Left alone, those errors put the drift case

@@ -70,3 +70,22 @@ def test_plus_opts_and_their_errors():
     r = subprocess.run([sys.executable, "-m", "sim.evaluate", "--controller", "inverse-plus", "--signal",
                         "small-step", "--plus-opts", "turbo"], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and "--plus-opts 'turbo'" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
+    from sim import plus_report
+
+    def fake(job):
+        kind, o, sig, ctl = job[:4]
+        if ctl == "inverse-plus":
+            return {"rmse_kpa": 1.0, "ss_rmse_kpa": 0.5, "switches": 10}
+        return {"rmse_kpa": 2.0, "ss_rmse_kpa": 1.0, "switches": 10}
+
+    out = {plus_report.key(j): fake(j) for j in plus_report.all_jobs()}
+    text = "\n".join(plus_report.report(out))
+    goals = [line for line in text.splitlines() if line.endswith(("| yes |", "| no |"))]
+    assert len(goals) == 26 and all(line.endswith("| yes |") for line in goals)
+    out[plus_report.key(("main", 0.9, "dynamic", "hysteresis", plus_report.ALL, None))]["switches"] = 4
+    text = "\n".join(plus_report.report(out))
+    assert "| 0.9 mm dynamic: switches <= 2x hysteresis | 10.00 | 8.00 | no |" in text
+    assert "the RMSE is 1.00 / 1.00 kPa at 0.6 / 0.9 mm" in text  # the ablation's figures reach the findings

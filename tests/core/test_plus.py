@@ -336,6 +336,26 @@ def test_extrapolating_relaxations_allocates_nothing():
     assert locked(loop) and ctl.adapter.updates > 0  # ends extrapolated and learned from, in the lock
 
 
+def test_track_aims_further_ahead_when_economy_makes_the_next_pulse_wait():
+    # With ECONOMY a valve reopens only dwell_us after a pulse, so each pulse lands further
+    # ahead of a ramp: a third of the dwell, on top of lead_us.
+    def landings(opts, **cfg):
+        ctl, p, now, last, ahead = plus(opts, **cfg), Plant(20000), 0, 0, []
+        for k in range(1000):
+            ref = 20000 + 40 * k  # 40 kPa/s
+            out = ctl.update(now, p.p, ref)
+            if last and not out:
+                ahead.append(p.p - ref)  # where the pulse closed, against the ramp
+            last = out
+            p.step(out)
+            now = ticks_add(now, TICK)
+        return sorted(ahead)[len(ahead) // 2]
+
+    alone, short, long = landings(TRACK), landings(TRACK | ECONOMY, dwell_us=30000), landings(TRACK | ECONOMY)
+    assert alone < short < long
+    assert long - alone >= 40 * 60 // 3 // 2  # at least half the extra aim of the 60 ms dwell
+
+
 def test_a_long_rest_does_not_stall_tracking():
     # Ten minutes at rest (past 2**29 us, where a tick difference wraps), then a ramp.
     ctl = plus(ALL)

@@ -73,6 +73,18 @@ def run_all(progress):
     return out
 
 
+def jump_bound(openings):
+    """RMSE of the dynamic signal followed in `openings` instant jumps, each sized in proportion
+    to the cube root of the reference's slope there (the optimum for a sawtooth): for slope s
+    over duration T, (integral of |s|^(2/3))^(3/2) / (openings sqrt(12 T))."""
+    import numpy as np
+
+    sig = get("dynamic")
+    t = np.arange(0.0, sig.duration_s, 1e-3)
+    slope = np.abs(np.gradient(np.array([sig(x) for x in t]), t))
+    return float(np.trapezoid(slope ** (2 / 3), t) ** 1.5 / (openings * (12 * sig.duration_s) ** 0.5))
+
+
 def report(out):
     get_ = lambda kind, o, s, c, opts=ALL, args=None: out[key((kind, o, s, c, opts, args))]  # noqa: E731
     lines = ["# inverse-plus (issue #7)", "", "Made by `python -m sim.plus_report --out results/PLUS.md`. Tables are "
@@ -133,6 +145,9 @@ def report(out):
         ("e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["rmse_kpa"]),
         ("n_e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["switches"]))}
     figures["zig9"] = 4950 / (figures["bound9"] * 12 ** 0.5)
+    for tag in ("6", "9"):
+        figures["opt" + tag] = jump_bound(figures["bound" + tag])
+    figures["gap6"] = 100 * (1 - figures["inv6"] / figures["opt6"])
     return lines + ["", FINDINGS.format(**figures)]
 
 
@@ -152,18 +167,21 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   against the chirp's 141 kPa/s peak, so each opening moves the pressure in a jump. A pressure
   that zigzags around the reference in N equal jumps has RMSE = 4950 / (N sqrt 12): {zig9:.2f} kPa
   at the goal's {bound9} openings; even jumps sized optimally along the chirp (in proportion to the
-  cube root of its slope) leave 2.17 kPa at 596, above inverse's {inv9:.2f}. On an earlier table a
-  lead/dwell grid (lead 35-70 ms, dwell 60-120 ms) lay on RMSE x openings = 1420-1560 kPa, on the
-  equal-jump curve, so at 0.9 mm the two goals exclude each other; inverse-plus takes the RMSE goal
-  ({p9:.2f} with {n_p9} openings, inverse {n_inv9}). At 0.6 mm the slower valve can follow part of a
-  rise with one opening, and inverse-plus meets the switch goal ({n_p6} of {bound6}) at {p6:.2f} kPa
-  against inverse's {inv6:.2f} ({n_inv6} openings); on that earlier table the grid's nearest point
-  to both was 1.34 kPa with 874 openings (lead 28 ms, dwell 50 ms): the decisions come every 10 ms,
-  so the openings step from ~870 to ~775 between dwells of 50 and 55 ms and nothing lies between.
-  The ablation rows show the trade: without ECONOMY (no dwell, so each pulse aims only 15 ms
-  ahead) the RMSE is {e6:.2f} / {e9:.2f} kPa at 0.6 / 0.9 mm, below inverse's, with {n_e6} / {n_e9}
-  openings, fewer than inverse's and about twice inverse-plus'. Where accuracy matters more than
-  valve life, switch ECONOMY off.
+  cube root of its slope) leave {opt9:.2f} kPa at {bound9}, above inverse's {inv9:.2f}. On an earlier
+  table a lead/dwell grid (lead 35-70 ms, dwell 60-120 ms) lay on RMSE x openings = 1420-1560 kPa,
+  near the equal-jump curve, so at 0.9 mm the two goals exclude each other; inverse-plus takes the
+  RMSE goal ({p9:.2f} with {n_p9} openings, inverse {n_inv9}). At 0.6 mm the optimal-jump bound is
+  {opt6:.2f} kPa at the goal's {bound6} openings. inverse-plus gets below it ({p6:.2f} kPa with
+  {n_p6}) because the low end of each fast fall is valve-limited, with the discharge valve open
+  throughout; matching inverse's {inv6:.2f} would need {gap6:.0f} % below the bound. Nothing tried
+  got there; scaled to {bound6} openings (RMSE x openings held), each variant lay at 1.44-1.50 kPa:
+  lead/dwell grids (lead 20-65 ms, dwell 30-80 ms), a dwell that shrinks with the reference
+  slope, a 5 ms decision period, aiming past the reference by a quarter of the table's
+  resolution so that the zigzag centres on it (1.40 kPa with 820 openings), holding a valve open
+  while it barely keeps up, and skipping the dwell then. The ablation rows show the trade: without ECONOMY (no dwell, so each pulse aims only
+  15 ms ahead) the RMSE is {e6:.2f} / {e9:.2f} kPa at 0.6 / 0.9 mm, below inverse's, with {n_e6} /
+  {n_e9} openings, fewer than inverse's and about twice inverse-plus'. Where accuracy matters more
+  than valve life, switch ECONOMY off.
 - **A step just inside the dead zone.** On the stiffer wall at 0.9 mm each step lands a little
   high, so the next 5 kPa step up at 45-55 kPa asks for 4.4-4.6 kPa, just under the charge dead
   zone there (the shortest pulse makes 4.7-5.1 kPa). Left alone, those errors put the drift case

@@ -178,10 +178,10 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   lead/dwell grids (lead 20-65 ms, dwell 30-80 ms), a dwell that shrinks with the reference
   slope, a 5 ms decision period, aiming past the reference by a quarter of the table's
   resolution so that the zigzag centres on it (1.40 kPa with 820 openings), holding a valve open
-  while it barely keeps up, and skipping the dwell then. The ablation rows show the trade: without ECONOMY (no dwell, so each pulse aims only
-  15 ms ahead) the RMSE is {e6:.2f} / {e9:.2f} kPa at 0.6 / 0.9 mm, below inverse's, with {n_e6} /
-  {n_e9} openings, fewer than inverse's and about twice inverse-plus'. Where accuracy matters more
-  than valve life, switch ECONOMY off.
+  while it barely keeps up, and skipping the dwell then. The ablation rows show the trade:
+  without ECONOMY (no dwell, so each pulse aims only 15 ms ahead) the RMSE is {e6:.2f} / {e9:.2f} kPa
+  at 0.6 / 0.9 mm, below inverse's, with {n_e6} / {n_e9} openings, fewer than inverse's and about
+  twice inverse-plus'. Where accuracy matters more than valve life, switch ECONOMY off.
 - **A step just inside the dead zone.** On the stiffer wall at 0.9 mm each step lands a little
   high, so the next 5 kPa step up at 45-55 kPa asks for 4.4-4.6 kPa, just under the charge dead
   zone there (the shortest pulse makes 4.7-5.1 kPa). Left alone, those errors put the drift case

@@ -117,6 +117,7 @@ class Board:
                 self.problems.append("channel %d: %s" % (k, lut_error))
             cfg = dict(ctl)
             cfg["controller"] = c["controller"]
+            cfg["plus_opts"] = c["plus_opts"]
             ch = Channel(k, Valve(profile.pin_out(m, c["charge_pin"])), Valve(profile.pin_out(m, c["discharge_pin"])),
                          sensor, cfg, lut, lut_error)
             if ch.set_controller(c["controller"]):

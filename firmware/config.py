@@ -5,6 +5,7 @@ import json
 
 SENSOR_TYPES = ("analog", "i2c")
 REFERENCE_SOURCES = ("serial", "analog", "sequence", "buttons")
+from shared.inverse_plus import parse_opts
 from shared.protocol import CONTROLLERS
 
 
@@ -140,6 +141,10 @@ def check(doc, boards):
         }
         if c["controller"] not in CONTROLLERS:
             raise ConfigError("%s.controller: must be one of %s" % (where, "|".join(CONTROLLERS)))
+        try:
+            c["plus_opts"] = parse_opts(_get(ch, "plus_opts", where, str, "all", False))
+        except ValueError as e:
+            raise ConfigError("%s.plus_opts: %s" % (where, e))
         c["reference"] = _reference(_get(ch, "reference", where, dict, {}, False), where + ".reference", board,
                                     used, adcs)
         out.append(c)

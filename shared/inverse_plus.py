@@ -42,6 +42,26 @@ ALL = const(31)
 OPTION_NAMES = (("residual", RESIDUAL), ("track", TRACK), ("adapt", ADAPT), ("supply", SUPPLY),
                 ("economy", ECONOMY))
 
+
+def parse_opts(text):
+    # 'all', 'none', names joined by ',', or '-name,...' to drop some from all; ValueError else.
+    # The simulator's --plus-opts and the board config's plus_opts both read it.
+    if text in ("all", ""):
+        return ALL
+    if text == "none":
+        return 0
+    names = dict(OPTION_NAMES)
+    parts = text.split(",")
+    drop = all(p.startswith("-") for p in parts)
+    opts = ALL if drop else 0
+    for p in parts:
+        bit = names.get(p.lstrip("-"))
+        if bit is None or p.startswith("-") != drop:
+            raise ValueError("%r: use all, none, names from %s, or -name,... to drop some"
+                             % (text, ", ".join(n for n, _ in OPTION_NAMES)))
+        opts = opts & ~bit if drop else opts | bit
+    return opts
+
 JUMP_PA = const(500)  # a reference change this large within one tick is a step
 _BLOCK = const(50)  # settle detection: means over blocks of this many samples ...
 _QUIET_PA_S = const(150)  # ... that differ by less than this slope, _QUIET_BLOCKS times in a row,

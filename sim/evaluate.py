@@ -17,7 +17,7 @@ from pathlib import Path
 
 from shared.controllers import config, make
 from shared.hysteresis import TABLE_I_BANDS_PA
-from shared.inverse_plus import ALL, OPTION_NAMES
+from shared.inverse_plus import ALL, parse_opts
 from shared.lut import Lut
 from sim import loop, metrics, oracle, signals
 from sim.plugin import PlantSpecError, add_plant_options, die, make_plant
@@ -110,25 +110,6 @@ def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=Non
     return metrics.summary(run, sig, ss_after_pulses), run
 
 
-def parse_opts(text):
-    """inverse-plus options: 'all', 'none', or names joined by ',' ('-name' drops one from all)."""
-    names = dict(OPTION_NAMES)
-    if text in ("all", ""):
-        return ALL
-    if text == "none":
-        return 0
-    parts = text.split(",")
-    drop = all(p.startswith("-") for p in parts)
-    opts = ALL if drop else 0
-    for p in parts:
-        bit = names.get(p.lstrip("-"))
-        if bit is None or p.startswith("-") != drop:
-            raise ValueError(f"--plus-opts {text!r}: use all, none, names from {', '.join(names)}, "
-                             "or -name,... to drop some")
-        opts = opts & ~bit if drop else opts | bit
-    return opts
-
-
 def plot_run(run, path, title):
     import matplotlib
 
@@ -173,9 +154,12 @@ def main(argv=None):
         sig = signals.get(a.signal)
         if a.repeat != 1:
             sig = signals.repeat(sig, a.repeat)
-        plus_opts = parse_opts(a.plus_opts)
     except ValueError as e:
         die(str(e))
+    try:
+        plus_opts = parse_opts(a.plus_opts)
+    except ValueError as e:
+        die(f"--plus-opts {e}")
     if a.controller == "oracle" and not sig.is_step:
         die("the oracle is defined for step signals only")
     bands = None

@@ -12,7 +12,6 @@ from shared.controllers import config, make
 from shared.inverse_plus import SUPPLY
 from shared.lut import Lut
 from sim import metrics, signals
-from sim.evaluate import parse_opts
 from sim.plant import Plant
 from tests.targets import ROOT
 
@@ -61,12 +60,7 @@ def test_ss_after_pulses_and_repeat_by_hand():
     assert metrics.summary(run, sig, ss_after_pulses=2)["ss_rmse_kpa"] == pytest.approx(1.0)
 
 
-def test_plus_opts_and_their_errors():
-    assert parse_opts("all") == 31 and parse_opts("none") == 0
-    assert parse_opts("track,economy") == 2 | 16 and parse_opts("-adapt") == 31 & ~4
-    for bad in ("fast", "track,-adapt"):
-        with pytest.raises(ValueError):
-            parse_opts(bad)
+def test_bad_plus_opts_on_the_command_line():
     r = subprocess.run([sys.executable, "-m", "sim.evaluate", "--controller", "inverse-plus", "--signal",
                         "small-step", "--plus-opts", "turbo"], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and "--plus-opts 'turbo'" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -2,6 +2,7 @@
 
 from binascii import crc32, hexlify
 
+from shared.inverse_plus import ALL, ECONOMY
 from shared.lut import Lut
 from shared.protocol import parse_reply
 from tests.core.fakes import CONFIG, World, ask, boot, run_ms
@@ -97,12 +98,21 @@ def test_missing_lut_keeps_the_channel_closed():
 def test_bad_config_reports_and_stays_safe():
     for text, needle in (("{", "not valid JSON"), ('{"board": "pico"}', "missing key 'limits'"),
                          (CONFIG.replace('"discharge_pin": 3', '"discharge_pin": 2'), "already used"),
-                         (CONFIG.replace('"max_kpa": 80.0', '"max_kpa": "high"'), "must be a number")):
+                         (CONFIG.replace('"max_kpa": 80.0', '"max_kpa": "high"'), "must be a number"),
+                         (CONFIG.replace('"controller": "inverse"', '"controller": "inverse-plus", "plus_opts": "turbo"'),
+                          "channels[0].plus_opts: 'turbo': use all, none")):
         board, world, serial = boot(text, synthetic_blob())
         assert any(needle in ln for ln in serial.lines), (needle, serial.lines)
         ok, kind, f = reply(ask(board, world, serial, "STATUS"))
         assert ok and f["channels"] == "0" and f["problems"] == "1"
         assert world.opened == 0
+
+
+def test_config_switches_inverse_plus_refinements_per_channel():
+    for opts, want in (("", ALL), ('"plus_opts": "-economy", ', ALL & ~ECONOMY), ('"plus_opts": "none", ', 0)):
+        text = CONFIG.replace('"controller": "inverse"', opts + '"controller": "inverse-plus"')
+        board, world, serial = boot(text, synthetic_blob())
+        assert board.channels[0].ctl.opts == want, (opts, board.channels[0].ctl.opts)
 
 
 def test_lut_upload_in_chunks():

@@ -4,7 +4,7 @@ from shared.adapt import NONMONO, OUTSIDE, Adapter
 from shared.blob import reseal
 from shared.compat import ticks_add
 from shared.controllers import config, make
-from shared.inverse_plus import ADAPT, ALL, ECONOMY, RESIDUAL, SUPPLY, TRACK
+from shared.inverse_plus import ADAPT, ALL, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
 from shared.lut import Lut
 from shared.supply import SCALE_ONE, isqrt, scale
 from shared.valves import CHARGE, DISCHARGE
@@ -367,3 +367,15 @@ def test_a_long_rest_does_not_stall_tracking():
     pulses = ctl.pulses
     run(ctl, plant, lambda k: 20000 + 20 * k, 1000, now)
     assert ctl.pulses > pulses + 2 and abs(40000 - plant.p) < 6000
+
+
+def test_plus_opts_by_name_and_their_errors():
+    assert parse_opts("all") == ALL and parse_opts("") == ALL and parse_opts("none") == 0
+    assert parse_opts("track,economy") == TRACK | ECONOMY and parse_opts("-adapt") == ALL & ~ADAPT
+    for bad in ("fast", "track,-adapt", "track,"):
+        try:
+            parse_opts(bad)
+        except ValueError as e:
+            assert str(e).startswith(repr(bad) + ": use all, none, names from residual, track")
+        else:
+            assert False, bad

@@ -19,8 +19,9 @@ DEFAULTS = {
     "band_infl_pa": 14420,
     "band_defl_pa": 6560,
     "plus_opts": ALL,  # inverse-plus: the refinements switched on (bits of shared/inverse_plus.py)
-    "lead_us": 15000,  # inverse-plus TRACK: aim this far ahead on a moving reference (+ dwell/3 with ECONOMY)
-    "dwell_us": 60000,  # inverse-plus ECONOMY: least time between pulses on a moving reference
+    "band_pa": 0,  # inverse-plus TRACK: band around a moving reference (0: from the table)
+    "open_lag_us": 5000,  # ... and the valves' lags it allows for: command to flow,
+    "close_lag_us": 7000,  # ... and command to no flow
     "adapt_step": 64,  # inverse-plus ADAPT: largest relative table step, in 1/256 (<= 256)
 }
 
@@ -60,6 +61,6 @@ def make(name, cfg, lut=None):
     if name == "inverse-plus":
         if not 0 <= cfg["plus_opts"] <= ALL or not 1 <= cfg["adapt_step"] <= 256:
             raise ValueError("plus_opts must lie in 0..%d and adapt_step in 1..256" % ALL)
-        return InversePlus(lut, safety, cfg["plus_opts"], cfg["period_us"], cfg["lead_us"], cfg["dwell_us"],
-                           cfg["adapt_step"])
+        return InversePlus(lut, safety, cfg["plus_opts"], cfg["period_us"], cfg["band_pa"], cfg["open_lag_us"],
+                           cfg["close_lag_us"], cfg["adapt_step"])
     raise ValueError("unknown controller '%s' (choose from %s)" % (name, ", ".join(NAMES)))

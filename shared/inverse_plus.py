@@ -6,11 +6,14 @@
 #             error exceeds the table's resolution at that pressure, aiming from where the
 #             last pulse's relaxation ends, not from the reading still on its way.  At rest it
 #             follows a creeping reference and tops up a leak (twice the resolution).
-#   TRACK     on a moving reference (slope from the reference itself), aim lead_us ahead, where
-#             the reference will be when the pulse's effect lands, and with ECONOMY a third of
-#             dwell_us further (the pulse must carry the pressure through part of the wait before
-#             the next may open); do not wait for relaxation between pulses, and let an open
-#             pulse's length follow the error every period.
+#   TRACK     on a moving reference (slope from the reference itself), every tick: open the
+#             valve the error needs once the pressure is half a band behind where the reference
+#             will be when the valve has opened (open_lag_us ahead), and close it once the
+#             pressure, run on at its present rate until the valve has closed (close_lag_us),
+#             will be half a band past where the reference will be then.  Each opening is one
+#             pulse whose length the pressure itself decides; no waiting for relaxation.  The
+#             band (band_pa, or from the table: about two shortest pulses' change with ECONOMY,
+#             one and a half without) sets the trade between error and openings.
 #   ADAPT     every undisturbed pulse updates the table in RAM (shared/adapt.py) with its
 #             settled change: measured once it settles, or, since a wall relaxes for seconds
 #             and the next step often comes first, extrapolated 1 s after the pulse from three
@@ -19,9 +22,9 @@
 #   SUPPLY    charge on-times scaled by the flow at the calibration supply over the flow at
 #             the present one (shared/supply.py); set supply_pa before update(), 0 = unknown.
 #   ECONOMY   reference moves below JUMP_PA per tick are not steps (a chirp does not fire
-#             every tick); on a moving reference a valve reopens only dwell_us after the last
-#             pulse closed; the valve that undoes the last pulse's overshoot opens only for an
-#             error over twice the resolution; inside the dead zone nothing opens, except on
+#             every tick); TRACK's band is the wider one; the valve that undoes the last
+#             pulse's overshoot opens only for an error over twice the resolution; inside the
+#             dead zone nothing opens, except on
 #             a step whose error is within an eighth of the dead zone's edge (the shortest
 #             pulse lands that close).
 # Integers only; update() allocates nothing.
@@ -70,19 +73,31 @@ _EARLY_AT = const(12)  # extrapolate from block means _EARLY_GAP blocks (0.2 s) 
 _EARLY_GAP = const(4)  # ending 0.6 s after the pulse: estimates from 1.0 s on
 _FLAT_PA = const(20)  # a relaxation moving less than this per gap is over
 _BIG_PA = const(30000)  # ... and one moving more is no relaxation (and d2 * d2 stays < 2**30)
+_RATE_US = const(3000)  # the pressure's rate, for TRACK, over this much time
+_BAND_ECONOMY_32 = const(69)  # TRACK's band in 1/32 of the table's mean shortest charge change
+_BAND_FINE_32 = const(48)  # ... without ECONOMY
 _LONG_US = const(1 << 28)  # "long ago" (a time difference of ticks is only valid up to 2**29 us)
 _REST = const(0)
 _RELAX = const(1)
 
 
 class InversePlus:
-    def __init__(self, lut, safety, opts=ALL, period_us=10000, lead_us=15000, dwell_us=60000, adapt_step=64):
+    def __init__(self, lut, safety, opts=ALL, period_us=10000, band_pa=0, open_lag_us=5000, close_lag_us=7000,
+                 adapt_step=64):
         self.lut = lut
         self.safety = safety
         self.opts = opts
         self.period_us = period_us
-        self.dwell_us = dwell_us
-        self.lead_ms = (lead_us + (dwell_us // 3 if opts & ECONOMY else 0)) // 1000
+        self.open_lag_ms = open_lag_us // 1000
+        self.close_lag_ms = close_lag_us // 1000
+        if band_pa <= 0:
+            # The shortest pulse's change sets how finely a valve can follow: a band of about two
+            # of them (ECONOMY) or one.  Its mean over the middle of the range, once, here.
+            z = 0
+            for p in range(10000, 40001, 5000):
+                z += lut.resolution_pa(p, 1)
+            band_pa = z // 7 * (_BAND_ECONOMY_32 if opts & ECONOMY else _BAND_FINE_32) // 32
+        self.half_band = band_pa // 2
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
         # adaptation writes into the table: only a LUT read from a bytearray can take it
         self.adapter = Adapter(lut, adapt_step) if opts & ADAPT and isinstance(lut.data, bytearray) else None
@@ -112,6 +127,10 @@ class InversePlus:
         self.on_units = 0  # its on-time in table units, before supply scaling
         self.ref_then = 0  # reference at the previous decision, for the slope
         self.slope = 0  # Pa/s
+        self.tracking = False  # TRACK follows a moving reference, every tick
+        self.rate = 0  # the pressure's rate, Pa/s, over the last _RATE_US ...
+        self.rate_p = 0  # ... from this reading
+        self.rate_at = 0  # ... at this tick
         self.n = 0  # settle detection block: samples, sum, and the previous block's sum
         self.sum = 0
         self.prev_sum = 0
@@ -250,17 +269,31 @@ class InversePlus:
         self.blocks = 0
         self.residual_due = True
 
-    def _retime(self, now_us, p_pa, err):
-        # A moving reference: the open pulse's length follows the error (it closes as soon
-        # as the table says the change already made is enough).
-        on_us = self.lut.on_time_us(p_pa, err)
-        valve = CHARGE if err > 0 else DISCHARGE
-        self.clean = False
-        if on_us <= 0 or valve != self.timer.valve:
-            self.timer.abort()
-            self._closed(now_us)
-        else:
-            self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
+    def _track(self, now_us, p_pa, ref_pa):
+        # TRACK on a moving reference, every tick (see the header): a band around where the
+        # reference will be once the valve has moved.
+        half = self.half_band
+        if self.timer.state == PULSE:
+            v = self.timer.valve
+            lag = self.close_lag_ms
+            past = p_pa + self.rate * lag // 1000 - (ref_pa + self.slope * lag // 1000)
+            if (past if v == CHARGE else -past) >= half:
+                self.timer.abort()
+                self._closed(now_us)
+            else:
+                self.timer.start(now_us, v, 2 * self.period_us, 0)  # on until the band says close
+            return
+        err = ref_pa + self.slope * self.open_lag_ms // 1000 - p_pa
+        if err >= half or err <= -half:
+            if self.phase == _RELAX:
+                self._conclude(now_us, False)
+            valve = CHARGE if err > 0 else DISCHARGE
+            self.timer.start(now_us, valve, 2 * self.period_us, 0)
+            self.clean = False  # its length is the band's, not the table's: no observation
+            self.settled_ok = False
+            self.last_valve = valve
+            self.pulses += 1
+            self.fresh = False
 
     def _base(self, p_pa):
         # The pressure a new pulse starts from: with RESIDUAL, where the last pulse's relaxation
@@ -273,11 +306,6 @@ class InversePlus:
     def _far(self, p_pa, err):
         # An error (or change) of at least twice the table's resolution at p_pa.
         return (err if err > 0 else -err) >= 2 * self.lut.resolution_pa(p_pa, err)
-
-    def _aim(self, ref_pa, p_pa):
-        if not self.opts & TRACK:
-            return ref_pa
-        return ref_pa + self.slope * self.lead_ms // 1000
 
     def update(self, now_us, p_pa, ref_pa):
         if self.primed:
@@ -296,6 +324,13 @@ class InversePlus:
         if self.phase == _RELAX and not self.timer.state:
             if quiet or self.waited >= 4 * self.lut.settle_us:
                 self._conclude(now_us, quiet)
+        if not self.primed:
+            self.rate_p = p_pa
+            self.rate_at = now_us
+        elif ticks_diff(now_us, self.rate_at) >= _RATE_US:
+            self.rate = (p_pa - self.rate_p) * 1000 // (ticks_diff(now_us, self.rate_at) // 1000)
+            self.rate_p = p_pa
+            self.rate_at = now_us
         d = ref_pa - self.last_ref
         if self.opts & (ECONOMY | TRACK):
             step = d >= JUMP_PA or d <= -JUMP_PA
@@ -307,6 +342,7 @@ class InversePlus:
             self.ref_then = ref_pa
         self.last_ref = ref_pa
         if step:
+            self.tracking = False
             self.slope = 0
             self.ref_then = ref_pa
             self.look_ref = ref_pa
@@ -321,33 +357,32 @@ class InversePlus:
             if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or relaxing):
                 self.timer.abort()
                 self._closed(now_us)
-        elif ticks_diff(now_us, self.next_decision) >= 0:
+            return self.safety.limit(now_us, p_pa, self.timer.valve)
+        decide = ticks_diff(now_us, self.next_decision) >= 0
+        if decide:
             self.next_decision = ticks_add(now_us, self.period_us)
             s = (ref_pa - self.ref_then) * (1000000 // self.period_us)
             self.slope = (self.slope + s) >> 1
             self.ref_then = ref_pa
-            moving = self.opts & TRACK and (self.slope > 100 or self.slope < -100)
-            if self.timer.state == PULSE:
-                if moving:
-                    self._retime(now_us, p_pa, self._aim(ref_pa, p_pa) - p_pa)
-            else:
-                if moving:  # no waiting for the relaxation; with ECONOMY, a least dwell
-                    ready = not self.opts & ECONOMY or self.waited >= self.dwell_us
-                elif self.opts & RESIDUAL:
-                    # One look per pulse, as soon as its end is known; after that, at rest, only
-                    # for a reference that moved or an error twice the resolution (a leak).
-                    # Looking again and again would chase the relaxation's tail with pulses
-                    # whose own relaxation outlasts the step.
-                    if self.residual_due and (self.phase == _REST or self.settled_ok
-                                              or self.waited >= self.settle_est_us):
-                        self.residual_due = False
-                        ready = True
-                    else:
-                        ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(p_pa, ref_pa - p_pa))
-                    self.look_ref = ref_pa
+            self.tracking = self.opts & TRACK != 0 and (self.slope > 100 or self.slope < -100)
+        if self.tracking:
+            self._track(now_us, p_pa, ref_pa)
+        elif decide and self.timer.state != PULSE:
+            if self.opts & RESIDUAL:
+                # One look per pulse, as soon as its end is known; after that, at rest, only
+                # for a reference that moved or an error twice the resolution (a leak).
+                # Looking again and again would chase the relaxation's tail with pulses
+                # whose own relaxation outlasts the step.
+                if self.residual_due and (self.phase == _REST or self.settled_ok
+                                          or self.waited >= self.settle_est_us):
+                    self.residual_due = False
+                    ready = True
                 else:
-                    ready = self.fresh or self.waited >= self.lut.settle_us
-                if ready:
-                    base = p_pa if moving else self._base(p_pa)
-                    self._fire(now_us, base, self._aim(ref_pa, base) - base, False)
+                    ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(p_pa, ref_pa - p_pa))
+                self.look_ref = ref_pa
+            else:
+                ready = self.fresh or self.waited >= self.lut.settle_us
+            if ready:
+                base = self._base(p_pa)
+                self._fire(now_us, base, ref_pa - base, False)
         return self.safety.limit(now_us, p_pa, self.timer.valve)

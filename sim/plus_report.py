@@ -18,6 +18,7 @@ from pathlib import Path
 
 from shared.inverse_plus import ALL, OPTION_NAMES
 from sim.evaluate import calibrated_lut, evaluate
+from sim.plugin import make_plant
 from sim.signals import get, repeat
 
 ORIFICES = (0.6, 0.9)
@@ -73,16 +74,43 @@ def run_all(progress):
     return out
 
 
-def jump_bound(openings):
-    """RMSE of the dynamic signal followed in `openings` instant jumps, each sized in proportion
-    to the cube root of the reference's slope there (the optimum for a sawtooth): for slope s
-    over duration T, (integral of |s|^(2/3))^(3/2) / (openings sqrt(12 T))."""
+def valve_rates(orifice):
+    """Pressure rate (kPa/s) with one valve fully open, from rest, at 0-60 kPa in 2.5 kPa steps:
+    (pressures, charge rates, discharge rates), measured on the nominal plant."""
+    plant = make_plant(orifice, None, None)
+    ps = [2.5 * k for k in range(25)]
+    rates = {True: [], False: []}
+    for p0 in ps:
+        for charge in (True, False):
+            plant.reset(p0)
+            for _ in range(10):  # the valve opens (delay and stroke)
+                plant.step(1e-3, charge, not charge)
+            a = plant.true_kpa
+            for _ in range(10):
+                plant.step(1e-3, charge, not charge)
+            rates[charge].append(abs(plant.true_kpa - a) / 0.01)
+    return ps, rates[True], rates[False]
+
+
+def jump_bound(openings, orifice=None):
+    """Least RMSE of the dynamic signal followed in `openings` openings, each a sweep of the error
+    across a band J that is sized along the chirp optimally (the sawtooth's J**2 / 12 against
+    the openings it costs).  With orifice=None each opening is an instant jump and costs travel
+    J; with the plant's valve rates v it is a ramp at v against the reference's slope s and
+    covers J v / (v - s), so it costs less where the valve is barely faster.  For g = s (instant)
+    or s (1 - s / v): (integral of g^(2/3))^(3/2) / (openings sqrt(12 T))."""
     import numpy as np
 
     sig = get("dynamic")
     t = np.arange(0.0, sig.duration_s, 1e-3)
-    slope = np.abs(np.gradient(np.array([sig(x) for x in t]), t))
-    return float(np.trapezoid(slope ** (2 / 3), t) ** 1.5 / (openings * (12 * sig.duration_s) ** 0.5))
+    ref = np.array([sig(x) for x in t])
+    slope = np.gradient(ref, t)
+    g = np.abs(slope)
+    if orifice is not None:
+        ps, up, down = valve_rates(orifice)
+        v = np.where(slope > 0, np.interp(ref, ps, up), np.interp(ref, ps, down))
+        g = np.where(g < v, g * (1 - g / v), 0.0)  # where the valve cannot keep up, one opening
+    return float(np.trapezoid(g ** (2 / 3), t) ** 1.5 / (openings * (12 * sig.duration_s) ** 0.5))
 
 
 def report(out):
@@ -145,9 +173,11 @@ def report(out):
         ("e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["rmse_kpa"]),
         ("n_e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["switches"]))}
     figures["zig9"] = 4950 / (figures["bound9"] * 12 ** 0.5)
-    for tag in ("6", "9"):
+    for o, tag in ((0.6, "6"), (0.9, "9")):
         figures["opt" + tag] = jump_bound(figures["bound" + tag])
-    figures["gap6"] = 100 * (1 - figures["inv6"] / figures["opt6"])
+        figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
+    ps, up, down = valve_rates(0.6)
+    figures["up6"], figures["down6"] = up[11], down[11]  # at 27.5 kPa, the chirp's middle
     return lines + ["", FINDINGS.format(**figures)]
 
 
@@ -162,26 +192,27 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   0.6 mm). inverse-plus keeps the one-pulse-per-step economy and lands where the oracle does
   (RMSE within 1.1x the oracle, SS RMSE like the oracle); beating hysteresis' RMSE there takes
   hysteresis' switch count.
-- **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** The chirp moves the
-  reference 4950 kPa in all (55 cycles of +-22.5 kPa). A 0.9 mm valve fills at up to 720 kPa/s
-  against the chirp's 141 kPa/s peak, so each opening moves the pressure in a jump. A pressure
-  that zigzags around the reference in N equal jumps has RMSE = 4950 / (N sqrt 12): {zig9:.2f} kPa
-  at the goal's {bound9} openings; even jumps sized optimally along the chirp (in proportion to the
-  cube root of its slope) leave {opt9:.2f} kPa at {bound9}, above inverse's {inv9:.2f}. On an earlier
-  table a lead/dwell grid (lead 35-70 ms, dwell 60-120 ms) lay on RMSE x openings = 1420-1560 kPa,
-  near the equal-jump curve, so at 0.9 mm the two goals exclude each other; inverse-plus takes the
-  RMSE goal ({p9:.2f} with {n_p9} openings, inverse {n_inv9}). At 0.6 mm the optimal-jump bound is
-  {opt6:.2f} kPa at the goal's {bound6} openings. inverse-plus gets below it ({p6:.2f} kPa with
-  {n_p6}) because the low end of each fast fall is valve-limited, with the discharge valve open
-  throughout; matching inverse's {inv6:.2f} would need {gap6:.0f} % below the bound. Nothing tried
-  got there; scaled to {bound6} openings (RMSE x openings held), each variant lay at 1.44-1.50 kPa:
-  lead/dwell grids (lead 20-65 ms, dwell 30-80 ms), a dwell that shrinks with the reference
-  slope, a 5 ms decision period, aiming past the reference by a quarter of the table's
-  resolution so that the zigzag centres on it (1.40 kPa with 820 openings), holding a valve open
-  while it barely keeps up, and skipping the dwell then. The ablation rows show the trade:
-  without ECONOMY (no dwell, so each pulse aims only 15 ms ahead) the RMSE is {e6:.2f} / {e9:.2f} kPa
-  at 0.6 / 0.9 mm, below inverse's, with {n_e6} / {n_e9} openings, fewer than inverse's and about
-  twice inverse-plus'. Where accuracy matters more than valve life, switch ECONOMY off.
+- **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp
+  moves the reference 4950 kPa in all (55 cycles of +-22.5 kPa), and any on-off controller
+  zigzags around it. Counted as instant jumps, even openings sized optimally along the chirp (in
+  proportion to the cube root of its slope) leave {opt6:.2f} kPa at 0.6 mm's {bound6} openings
+  and {opt9:.2f} kPa at 0.9 mm's {bound9}, above inverse's {inv6:.2f} and {inv9:.2f}. An earlier
+  inverse-plus fired table pulses aimed ahead of the reference, with a least dwell between them,
+  and stayed near that curve (1.51 kPa with 770 openings at 0.6 mm, 2.04 with 795 at 0.9 mm),
+  missing one goal at each orifice. But an opening is no instant jump: the valve moves the
+  pressure only a few times faster than the chirp (at 0.6 mm, from rest at 27.5 kPa,
+  {up6:.0f} kPa/s charging and {down6:.0f} kPa/s venting, against the chirp's 141 kPa/s peak),
+  so an opening that sweeps the error across a band J while the reference runs on covers
+  J v / (v - s) of its travel. With the plant's valve rates that bound is {ramp6:.2f} kPa at
+  {bound6} openings (0.6 mm) and {ramp9:.2f} kPa at {bound9} (0.9 mm). TRACK now works so: every
+  tick it holds the pressure in a band around where the reference will be once the valve has
+  moved, opening at one edge and closing at the other: {p6:.2f} kPa with {n_p6} openings at
+  0.6 mm, {p9:.2f} with {n_p9} at 0.9 mm (inverse: {n_inv6} and {n_inv9} openings). The band,
+  69/32 of the table's mean shortest charge change, sits in a narrow window: at 68/32 the 0.6 mm
+  run opened 791 times (bound 794), at 70/32 the 0.9 mm RMSE was 2.15 (measured on these tables).
+  Without ECONOMY the band is 48/32 (the ablation rows): {e6:.2f} / {e9:.2f} kPa at
+  0.6 / 0.9 mm with {n_e6} / {n_e9} openings. Where accuracy matters more than valve life,
+  switch ECONOMY off.
 - **A step just inside the dead zone.** On the stiffer wall at 0.9 mm each step lands a little
   high, so the next 5 kPa step up at 45-55 kPa asks for 4.4-4.6 kPa, just under the charge dead
   zone there (the shortest pulse makes 4.7-5.1 kPa). Left alone, those errors put the drift case

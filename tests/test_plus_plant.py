@@ -82,4 +82,4 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     out[plus_report.key(("main", 0.9, "dynamic", "hysteresis", plus_report.ALL, None))]["switches"] = 4
     text = "\n".join(plus_report.report(out))
     assert "| 0.9 mm dynamic: switches <= 2x hysteresis | 10.00 | 8.00 | no |" in text
-    assert "the RMSE is 1.00 / 1.00 kPa" in text  # the ablation's figures reach the findings
+    assert "(the ablation rows): 1.00 / 1.00 kPa" in text  # the ablation's figures reach the findings

@@ -307,13 +307,15 @@ def test_inverse_plus_allocates_nothing_even_while_adapting():
 
     def loop():
         now = ticks_add(0, -4000000)
-        n = 0
+        n = tracked = 0
         for k in range(24000):
             out = ctl.update(now, plant.p, ref_of(k))
             plant.step(out)
             n += out
+            if ctl.tracking and out:
+                tracked += 1
             now = ticks_add(now, TICK)
-        return n
+        return n if tracked else 0  # the ramps were tracked, valves open, in the lock
 
     ctl.update(0, plant.p, 20000)
     assert locked(loop) > 0 and outs
@@ -336,24 +338,26 @@ def test_extrapolating_relaxations_allocates_nothing():
     assert locked(loop) and ctl.adapter.updates > 0  # ends extrapolated and learned from, in the lock
 
 
-def test_track_aims_further_ahead_when_economy_makes_the_next_pulse_wait():
-    # With ECONOMY a valve reopens only dwell_us after a pulse, so each pulse lands further
-    # ahead of a ramp: a third of the dwell, on top of lead_us.
-    def landings(opts, **cfg):
-        ctl, p, now, last, ahead = plus(opts, **cfg), Plant(20000), 0, 0, []
-        for k in range(1000):
-            ref = 20000 + 40 * k  # 40 kPa/s
+def test_track_holds_a_ramp_within_its_band_and_a_wider_band_opens_less():
+    def follow(opts, **cfg):
+        ctl, p, now, worst, opened, last = plus(opts, **cfg), Plant(20000), 0, 0, 0, 0
+        for k in range(1500):
+            ref = 20000 + 30 * k  # 30 kPa/s, against a valve that makes 134
             out = ctl.update(now, p.p, ref)
-            if last and not out:
-                ahead.append(p.p - ref)  # where the pulse closed, against the ramp
+            opened += 1 if out and not last else 0
             last = out
+            if k >= 300:
+                worst = max(worst, abs(p.p - ref))
             p.step(out)
             now = ticks_add(now, TICK)
-        return sorted(ahead)[len(ahead) // 2]
+        return worst, opened
 
-    alone, short, long = landings(TRACK), landings(TRACK | ECONOMY, dwell_us=30000), landings(TRACK | ECONOMY)
-    assert alone < short < long
-    assert long - alone >= 40 * 60 // 3 // 2  # at least half the extra aim of the 60 ms dwell
+    narrow, wide = follow(TRACK, band_pa=2000), follow(TRACK, band_pa=4000)
+    assert narrow[0] <= 1000 + 134 * 2 and wide[0] <= 2000 + 134 * 2  # half a band, and a tick or two
+    assert wide[1] < narrow[1]
+    # The band by default: about two shortest pulses with ECONOMY, one and a half without.
+    res = plus(ALL).lut.resolution_pa(25000, 1)
+    assert plus(ALL).half_band > plus(ALL & ~ECONOMY).half_band > res // 2
 
 
 def test_a_long_rest_does_not_stall_tracking():

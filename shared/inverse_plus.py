@@ -24,9 +24,8 @@
 #   ECONOMY   reference moves below JUMP_PA per tick are not steps (a chirp does not fire
 #             every tick); TRACK's band is the wider one; the valve that undoes the last
 #             pulse's overshoot opens only for an error over twice the resolution; inside the
-#             dead zone nothing opens, except on
-#             a step whose error is within an eighth of the dead zone's edge (the shortest
-#             pulse lands that close).
+#             dead zone nothing opens, except on a step whose error is within an eighth of the
+#             dead zone's edge (the shortest pulse lands that close).
 # Integers only; update() allocates nothing.
 
 from shared.adapt import Adapter
@@ -92,7 +91,8 @@ class InversePlus:
         self.close_lag_ms = close_lag_us // 1000
         if band_pa <= 0:
             # The shortest pulse's change sets how finely a valve can follow: a band of about two
-            # of them (ECONOMY) or one.  Its mean over the middle of the range, once, here.
+            # of them (ECONOMY) or one and a half.  Its mean over 10-40 kPa, the middle of the
+            # paper's range, once, here; a rig with another range sets band_pa.
             z = 0
             for p in range(10000, 40001, 5000):
                 z += lut.resolution_pa(p, 1)

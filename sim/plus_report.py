@@ -36,9 +36,32 @@ def _job(job):
     kind, o, sig, ctl, opts, args = job
     blob = calibrated_lut(o, None, None)
     s = repeat(get(sig), 3) if kind == "drift" else sig
-    res, _ = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
-                      ss_after_pulses=20 if kind == "drift" else 0)
+    res, run = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
+                        ss_after_pulses=20 if kind == "drift" else 0)
+    if kind == "main" and sig == "large-step":
+        res["step_sq"], res["samples"] = step_squares(run, get(sig)), len(run["t"])
     return job, res
+
+
+def step_squares(run, signal):
+    """Sum of squared errors (kPa^2) over each step segment of a run."""
+    out = [0.0] * len(signal.steps)
+    k = 0
+    for t, ref, p in zip(run["t"], run["ref"], run["p"]):
+        while k + 1 < len(signal.steps) and t > signal.steps[k + 1][0]:
+            k += 1
+        out[k] += (p - ref) ** 2
+    return out
+
+
+def best_with_extra_openings(plus, hyst, extra):
+    """RMSE of inverse-plus if `extra` more openings brought the steps where it errs most beyond
+    hysteresis down to hysteresis' own error there (an optimistic bound: hysteresis spends many
+    openings on each)."""
+    gains = sorted((p - h for p, h in zip(plus["step_sq"], hyst["step_sq"])), reverse=True)
+    total = sum(plus["step_sq"]) - sum(g for g in gains[:max(0, extra)] if g > 0)
+    n = plus["samples"]
+    return (total / n) ** 0.5
 
 
 def all_jobs():
@@ -176,6 +199,13 @@ def report(out):
     for o, tag in ((0.6, "6"), (0.9, "9")):
         figures["opt" + tag] = jump_bound(figures["bound" + tag])
         figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
+    for o, tag in ((0.6, "6"), (0.9, "9")):
+        p, h = get_("main", o, "large-step", "inverse-plus"), get_("main", o, "large-step", "hysteresis")
+        extra = int(1.2 * get_("main", o, "large-step", "oracle")["switches"] + 1e-9) - p["switches"]
+        figures["extra" + tag] = extra
+        figures["best" + tag] = best_with_extra_openings(p, h, extra)
+        figures["hy" + tag] = h["rmse_kpa"]
+        figures["n_hy" + tag] = h["switches"]
     ps, up, down = valve_rates(0.6)
     figures["up6"], figures["down6"] = up[11], down[11]  # at 27.5 kPa, the chirp's middle
     return lines + ["", FINDINGS.format(**figures)]
@@ -191,7 +221,11 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   has lower RMSE because it closes at the first crossing and feeds the wall in many openings (55 at
   0.6 mm). inverse-plus keeps the one-pulse-per-step economy and lands where the oracle does
   (RMSE within 1.1x the oracle, SS RMSE like the oracle); beating hysteresis' RMSE there takes
-  hysteresis' switch count.
+  hysteresis' switch count. Even if the openings the switch goal leaves over ({extra6} at 0.6 mm,
+  {extra9} at 0.9 mm) brought the steps where inverse-plus errs most beyond hysteresis down to
+  hysteresis' own error there (which hysteresis buys with {n_hy6} and {n_hy9} openings in all),
+  the RMSE would be {best6:.2f} kPa at 0.6 mm and {best9:.2f} at 0.9 mm, against hysteresis'
+  {hy6:.2f} and {hy9:.2f}.
 - **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp
   moves the reference 4950 kPa in all (55 cycles of +-22.5 kPa), and any on-off controller
   zigzags around it. Counted as instant jumps, even openings sized optimally along the chirp (in

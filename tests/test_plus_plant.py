@@ -71,9 +71,11 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
 
     def fake(job):
         kind, o, sig, ctl = job[:4]
-        if ctl == "inverse-plus":
-            return {"rmse_kpa": 1.0, "ss_rmse_kpa": 0.5, "switches": 10}
-        return {"rmse_kpa": 2.0, "ss_rmse_kpa": 1.0, "switches": 10}
+        plus = ctl == "inverse-plus"
+        res = {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
+        if kind == "main" and sig == "large-step":  # 10 samples per step, squares 10 (rmse 1) or 40
+            res["step_sq"], res["samples"] = [10.0 if plus else 40.0] * 10, 100
+        return res
 
     out = {plus_report.key(j): fake(j) for j in plus_report.all_jobs()}
     text = "\n".join(plus_report.report(out))
@@ -83,3 +85,8 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     text = "\n".join(plus_report.report(out))
     assert "| 0.9 mm dynamic: switches <= 2x hysteresis | 10.00 | 8.00 | no |" in text
     assert "(the ablation rows): 1.00 / 1.00 kPa" in text  # the ablation's figures reach the findings
+    assert "the RMSE would be 1.00 kPa at 0.6 mm" in text  # hysteresis errs more on every step here
+    # Two steps' worth of extra openings take the two steps where plus errs most beyond hysteresis.
+    plus, hyst = {"step_sq": [50.0, 10.0, 30.0, 4.0], "samples": 10}, {"step_sq": [5.0, 5.0, 5.0, 5.0]}
+    assert plus_report.best_with_extra_openings(plus, hyst, 2) == pytest.approx(((5 + 10 + 5 + 4) / 10) ** 0.5)
+    assert plus_report.best_with_extra_openings(plus, hyst, 0) == pytest.approx((94 / 10) ** 0.5)

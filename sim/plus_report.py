@@ -213,19 +213,22 @@ def report(out):
 
 FINDINGS = """## What the figures say: why the misses miss, and what each refinement does
 
-- **Large steps: RMSE below hysteresis with at most 1.2x the oracle's switches.** On this plant
-  the two goals conflict. To settle 45 kPa higher the wall must take in more air than the
-  unexpanded actuator holds even at the supply pressure, so any pulse that lands there in one
-  opening keeps the valve open while the wall expands, and the pressure runs up towards the
-  supply first (overshoot 46 kPa at 0.6 mm, 55 kPa at 0.9 mm: the oracle's own figures). Hysteresis
-  has lower RMSE because it closes at the first crossing and feeds the wall in many openings (55 at
-  0.6 mm). inverse-plus keeps the one-pulse-per-step economy and lands where the oracle does
-  (RMSE within 1.1x the oracle, SS RMSE like the oracle); beating hysteresis' RMSE there takes
-  hysteresis' switch count. Even if the openings the switch goal leaves over ({extra6} at 0.6 mm,
-  {extra9} at 0.9 mm) brought the steps where inverse-plus errs most beyond hysteresis down to
-  hysteresis' own error there (which hysteresis buys with {n_hy6} and {n_hy9} openings in all),
-  the RMSE would be {best6:.2f} kPa at 0.6 mm and {best9:.2f} at 0.9 mm, against hysteresis'
-  {hy6:.2f} and {hy9:.2f}.
+- **Large steps: RMSE below hysteresis with at most 1.2x the oracle's switches.** To settle
+  45 kPa higher the wall must take in more air than the unexpanded actuator holds even at the
+  supply pressure, so any pulse that lands there in one opening keeps the valve open while the
+  wall expands, and the pressure runs up towards the supply first (overshoot 46 kPa at 0.6 mm,
+  55 kPa at 0.9 mm: the oracle's own figures). Hysteresis has lower RMSE because it closes at the
+  first crossing and feeds the wall in several openings. inverse-plus keeps the one-pulse-per-step
+  economy and lands where the oracle does (RMSE within 1.1x the oracle, SS RMSE like the oracle).
+  The best the switch goal allows: if the openings it leaves over ({extra6} at 0.6 mm, {extra9} at
+  0.9 mm) brought the steps where inverse-plus errs most beyond hysteresis down to hysteresis' own
+  error there, the RMSE would be {best6:.2f} kPa at 0.6 mm and {best9:.2f} at 0.9 mm, against
+  hysteresis' {hy6:.2f} and {hy9:.2f} ({n_hy6} and {n_hy9} openings). At 0.6 mm the two goals
+  conflict on this evidence. At 0.9 mm they need not. Measured by hand on the plant (session 7): splitting
+  the 45 and 36 kPa steps into a 180 ms pulse and, 1 s later, the pulse that settles on the target
+  cuts those steps' squared error about in half, to about 7.3 kPa RMSE over the signal.
+  inverse-plus does not split steps yet. Closing the first pulse at the target and letting
+  RESIDUAL top up gave 8.61 kPa, and raised the SS RMSE from 0.58 to 0.75 kPa.
 - **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp
   moves the reference 4950 kPa in all (55 cycles of +-22.5 kPa), and any on-off controller
   zigzags around it. Counted as instant jumps, even openings sized optimally along the chirp (in

@@ -16,6 +16,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 from shared.inverse_plus import ALL, OPTION_NAMES
 from sim.evaluate import calibrated_lut, evaluate
 from sim.plugin import make_plant
@@ -122,8 +124,6 @@ def jump_bound(openings, orifice=None):
     J; with the plant's valve rates v it is a ramp at v against the reference's slope s and
     covers J v / (v - s), so it costs less where the valve is barely faster.  For g = s (instant)
     or s (1 - s / v): (integral of g^(2/3))^(3/2) / (openings sqrt(12 T))."""
-    import numpy as np
-
     sig = get("dynamic")
     t = np.arange(0.0, sig.duration_s, 1e-3)
     ref = np.array([sig(x) for x in t])
@@ -199,7 +199,6 @@ def report(out):
     for o, tag in ((0.6, "6"), (0.9, "9")):
         figures["opt" + tag] = jump_bound(figures["bound" + tag])
         figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
-    for o, tag in ((0.6, "6"), (0.9, "9")):
         p, h = get_("main", o, "large-step", "inverse-plus"), get_("main", o, "large-step", "hysteresis")
         extra = int(1.2 * get_("main", o, "large-step", "oracle")["switches"] + 1e-9) - p["switches"]
         figures["extra" + tag] = extra
@@ -224,9 +223,9 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   0.9 mm) brought the steps where inverse-plus errs most beyond hysteresis down to hysteresis' own
   error there, the RMSE would be {best6:.2f} kPa at 0.6 mm and {best9:.2f} at 0.9 mm, against
   hysteresis' {hy6:.2f} and {hy9:.2f} ({n_hy6} and {n_hy9} openings). At 0.6 mm the two goals
-  conflict on this evidence. At 0.9 mm they need not. Measured by hand on the plant (session 7): splitting
-  the 45 and 36 kPa steps into a 180 ms pulse and, 1 s later, the pulse that settles on the target
-  cuts those steps' squared error about in half, to about 7.3 kPa RMSE over the signal.
+  conflict on this evidence. At 0.9 mm they need not. Measured by hand on the plant (session 7):
+  splitting the 45 and 36 kPa steps into a 180 ms pulse and, 1 s later, the pulse that settles on
+  the target cuts those steps' squared error about in half, to about 7.3 kPa RMSE over the signal.
   inverse-plus does not split steps yet. Closing the first pulse at the target and letting
   RESIDUAL top up gave 8.61 kPa, and raised the SS RMSE from 0.58 to 0.75 kPa.
 - **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp

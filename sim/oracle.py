@@ -1,5 +1,6 @@
 """The physical limit for step signals: per step, the single pulse that settles exactly on the
-target, found by bisection on a copy of the plant (DESIGN: "Oracle")."""
+target, found by bisection on a copy of the plant (DESIGN: "Oracle").  split_plans does the same
+for a step taken in two pulses, for the report that asks what a spare opening could buy."""
 
 import copy
 
@@ -35,8 +36,9 @@ def best_pulse(plant, target_kpa, now_kpa, dt_s=1e-3, max_ticks=6000):
     return charge, (lo if abs(end_lo - target_kpa) <= abs(end_hi - target_kpa) else hi)
 
 
-def run(plant, signal, dt_s=1e-3):
-    """The oracle's closed loop, in the same record format as sim.loop.run."""
+def run(plant, signal, dt_s=1e-3, states=None):
+    """The oracle's closed loop, in the same record format as sim.loop.run; with a list as states,
+    a copy of the plant at each step's start is appended to it."""
     if not signal.is_step:
         raise ValueError("the oracle is defined for step signals only")
     plant.reset(signal.p0_kpa)
@@ -47,6 +49,8 @@ def run(plant, signal, dt_s=1e-3):
     pulse_left, charge = 0, False
     for k in range(n):
         if k in starts:
+            if states is not None:
+                states.append(copy.deepcopy(plant))
             now = pressure(plant, sensed)
             charge, pulse_left = best_pulse(plant, starts[k], now, dt_s)
         on = pulse_left > 0
@@ -60,3 +64,43 @@ def run(plant, signal, dt_s=1e-3):
         out["charge"].append(c)
         out["discharge"].append(d)
     return out
+
+
+def step_errors(plant, target_kpa, pulses, step_s, dt_s=1e-3):
+    """Squared error (kPa^2 s) over one step, and over its second half (the SS window), of a copy
+    of the plant driven by pulses [(start tick, ticks, charge), ...]."""
+    sim = copy.deepcopy(plant)
+    n = int(round(step_s / dt_s))
+    total = ss = 0.0
+    for k in range(n):
+        c = d = False
+        for start, ticks, charge in pulses:
+            if start <= k < start + ticks:
+                c, d = charge, not charge
+        e = (pressure(sim, sim.step(dt_s, c, d)) - target_kpa) ** 2 * dt_s
+        total += e
+        if 2 * k >= n:
+            ss += e
+    return total, ss
+
+
+def split_plans(plant, target_kpa, now_kpa, step_s, fractions, waits_s, dt_s=1e-3):
+    """One step in two openings: the first a fraction of the best single pulse, the second, after
+    a wait, the pulse that then settles on the target.  Yields (first ticks, wait ticks, second
+    ticks, second charges?, squared error, SS squared error) per fraction and wait, after the
+    single pulse's own (first ticks = its length, wait = second = 0)."""
+    charge, ticks = best_pulse(plant, target_kpa, now_kpa, dt_s)
+    yield (ticks, 0, 0, charge) + step_errors(plant, target_kpa, [(0, ticks, charge)], step_s, dt_s)
+    for f in fractions:
+        t1 = int(ticks * f)
+        sim = copy.deepcopy(plant)
+        for _ in range(t1):
+            sim.step(dt_s, charge, not charge)
+        for w_s in waits_s:
+            wait = int(round(w_s / dt_s))
+            at = copy.deepcopy(sim)
+            for _ in range(wait):
+                at.step(dt_s, False, False)
+            c2, t2 = best_pulse(at, target_kpa, now_kpa, dt_s)  # now_kpa: the same valve again
+            pulses = [(0, t1, charge), (t1 + wait, t2, c2)]
+            yield (t1, wait, t2, c2) + step_errors(plant, target_kpa, pulses, step_s, dt_s)

@@ -11,6 +11,7 @@ issue's; a miss is reported as a miss.
 
 import argparse
 import json
+from itertools import combinations, product
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -19,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from shared.inverse_plus import ALL, OPTION_NAMES
-from sim.evaluate import calibrated_lut, evaluate
+from sim import oracle
+from sim.evaluate import DT_S, calibrated_lut, evaluate
 from sim.plugin import make_plant
 from sim.signals import get, repeat
 
@@ -36,38 +38,64 @@ NO_ECONOMY = ALL & ~dict(OPTION_NAMES)["economy"]
 
 def _job(job):
     kind, o, sig, ctl, opts, args = job
+    if kind == "split":
+        return job, {"steps": split_changes(o)}
     blob = calibrated_lut(o, None, None)
     s = repeat(get(sig), 3) if kind == "drift" else sig
-    res, run = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
-                        ss_after_pulses=20 if kind == "drift" else 0)
-    if kind == "main" and sig == "large-step":
-        res["step_sq"], res["samples"] = step_squares(run, get(sig)), len(run["t"])
+    res, _ = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
+                      ss_after_pulses=20 if kind == "drift" else 0)
     return job, res
 
 
-def step_squares(run, signal):
-    """Sum of squared errors (kPa^2) over each step segment of a run."""
-    out = [0.0] * len(signal.steps)
-    k = 0
-    for t, ref, p in zip(run["t"], run["ref"], run["p"]):
-        while k + 1 < len(signal.steps) and t > signal.steps[k + 1][0]:
-            k += 1
-        out[k] += (p - ref) ** 2
+SPLIT_FRACTIONS = (0.2, 0.35, 0.5, 0.65, 0.8)  # of the single pulse, for the first of two
+SPLIT_WAITS_S = (0.1, 0.25, 0.5, 0.75, 1.0)  # between the two
+
+
+def split_changes(orifice):
+    """Per large-step step, from the oracle's own state at its start: for each two-pulse plan of
+    sim.oracle.split_plans, its change in squared error and in SS squared error (kPa^2 s)
+    against the step's single best pulse."""
+    sig = get("large-step")
+    states = []
+    oracle.run(make_plant(orifice, None, None), sig, DT_S, states)
+    out = []
+    for (a, b, ref), plant in zip(sig.steps, states):
+        single, *plans = oracle.split_plans(plant, ref, plant.true_kpa, b - a, SPLIT_FRACTIONS, SPLIT_WAITS_S, DT_S)
+        out.append([(p[4] - single[4], p[5] - single[5]) for p in plans])
     return out
 
 
-def best_with_extra_openings(plus, hyst, extra):
-    """RMSE of inverse-plus if `extra` more openings brought the steps where it errs most beyond
-    hysteresis down to hysteresis' own error there (an optimistic bound: hysteresis spends many
-    openings on each)."""
-    gains = sorted((p - h for p, h in zip(plus["step_sq"], hyst["step_sq"])), reverse=True)
-    total = sum(plus["step_sq"]) - sum(g for g in gains[:max(0, extra)] if g > 0)
-    n = plus["samples"]
-    return (total / n) ** 0.5
+def best_splits(steps, rmse, ss_rmse, signal, extra, ss_bound=None):
+    """(RMSE, SS RMSE, [(step index, plan index), ...]) of a run if up to `extra` more openings
+    each split one step as a plan of `steps` (split_changes) does: the choice that lowers the
+    RMSE most while the SS RMSE stays within ss_bound (None: whatever it becomes)."""
+    span = signal.duration_s
+    ss_span = sum(b - a for a, b, _ in signal.steps) / 2  # the SS window: each step's second half
+    sse, ss = rmse ** 2 * span, ss_rmse ** 2 * ss_span
+    best = (sse, ss, [])
+    for r in range(1, min(extra, len(steps)) + 1):
+        for chosen in combinations(range(len(steps)), r):
+            for picks in product(*(range(len(steps[i])) for i in chosen)):
+                d = sse + sum(steps[i][k][0] for i, k in zip(chosen, picks))
+                e = ss + sum(steps[i][k][1] for i, k in zip(chosen, picks))
+                if d < best[0] and (ss_bound is None or e <= ss_bound ** 2 * ss_span + 1e-9):
+                    best = (d, e, list(zip(chosen, picks)))
+    return (best[0] / span) ** 0.5, (best[1] / ss_span) ** 0.5, best[2]
+
+
+def describe_splits(chosen, signal):
+    """'5->41 kPa at 0.35 / 0.75 s, ...': the steps best_splits chose, each with its first pulse as
+    a fraction of the single one and the wait before the second."""
+    n = len(SPLIT_WAITS_S)
+    out = []
+    for i, k in chosen:
+        before = signal.steps[i - 1][2] if i else signal.p0_kpa
+        out.append(f"{before:g}->{signal.steps[i][2]:g} kPa at {SPLIT_FRACTIONS[k // n]:g} / {SPLIT_WAITS_S[k % n]:g} s")
+    return ", ".join(out) or "no step"
 
 
 def all_jobs():
-    jobs = []
+    jobs = [("split", o, "large-step", "oracle", 0, None) for o in ORIFICES]  # the longest first
     for o in ORIFICES:
         for s in SIGNALS:
             for c in ("hysteresis", "inverse", "inverse-plus") + (("oracle",) if s != "dynamic" else ()):
@@ -93,8 +121,9 @@ def run_all(progress):
     with ProcessPoolExecutor(2) as ex:
         for k, (job, res) in enumerate(ex.map(_job, jobs), 1):
             out[key(job)] = res
-            progress(f"[{k}/{len(jobs)}] {job[0]} {job[1]} mm {job[2]} {job[3]} opts={job[4]} "
-                     f"-> RMSE {res['rmse_kpa']:.2f}, SS {res['ss_rmse_kpa']:.2f}, {res['switches']} switches "
+            what = ("two-pulse plans of every step" if job[0] == "split" else
+                    f"RMSE {res['rmse_kpa']:.2f}, SS {res['ss_rmse_kpa']:.2f}, {res['switches']} switches")
+            progress(f"[{k}/{len(jobs)}] {job[0]} {job[1]} mm {job[2]} {job[3]} opts={job[4]} -> {what} "
                      f"({time.time() - t0:.0f} s)")
     return out
 
@@ -199,12 +228,20 @@ def report(out):
     for o, tag in ((0.6, "6"), (0.9, "9")):
         figures["opt" + tag] = jump_bound(figures["bound" + tag])
         figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
-        p, h = get_("main", o, "large-step", "inverse-plus"), get_("main", o, "large-step", "hysteresis")
+        p, h, inv = (get_("main", o, "large-step", c) for c in ("inverse-plus", "hysteresis", "inverse"))
         extra = int(1.2 * get_("main", o, "large-step", "oracle")["switches"] + 1e-9) - p["switches"]
+        steps = get_("split", o, "large-step", "oracle", 0)["steps"]
+        ss_bound = min(inv["ss_rmse_kpa"], h["ss_rmse_kpa"])
         figures["extra" + tag] = extra
-        figures["best" + tag] = best_with_extra_openings(p, h, extra)
+        best, bss, chosen = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"], get("large-step"), extra, ss_bound)
+        figures["best" + tag], figures["bss" + tag] = best, bss
+        figures["plan" + tag] = describe_splits(chosen, get("large-step"))
+        figures["free" + tag], figures["fss" + tag], _ = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"],
+                                                                     get("large-step"), extra)
+        figures["ssb" + tag] = ss_bound
         figures["hy" + tag] = h["rmse_kpa"]
         figures["n_hy" + tag] = h["switches"]
+        figures["verdict" + tag] = ("so the goals conflict" if best > h["rmse_kpa"] else "so the goals need not conflict")
     ps, up, down = valve_rates(0.6)
     figures["up6"], figures["down6"] = up[11], down[11]  # at 27.5 kPa, the chirp's middle
     return lines + ["", FINDINGS.format(**figures)]
@@ -219,15 +256,24 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   55 kPa at 0.9 mm: the oracle's own figures). Hysteresis has lower RMSE because it closes at the
   first crossing and feeds the wall in several openings. inverse-plus keeps the one-pulse-per-step
   economy and lands where the oracle does (RMSE within 1.1x the oracle, SS RMSE like the oracle).
-  The best the switch goal allows: if the openings it leaves over ({extra6} at 0.6 mm, {extra9} at
-  0.9 mm) brought the steps where inverse-plus errs most beyond hysteresis down to hysteresis' own
-  error there, the RMSE would be {best6:.2f} kPa at 0.6 mm and {best9:.2f} at 0.9 mm, against
-  hysteresis' {hy6:.2f} and {hy9:.2f} ({n_hy6} and {n_hy9} openings). At 0.6 mm the two goals
-  conflict on this evidence. At 0.9 mm they need not. Measured by hand on the plant (session 7):
-  splitting the 45 and 36 kPa steps into a 180 ms pulse and, 1 s later, the pulse that settles on
-  the target cuts those steps' squared error about in half, to about 7.3 kPa RMSE over the signal.
-  inverse-plus does not split steps yet. Closing the first pulse at the target and letting
-  RESIDUAL top up gave 8.61 kPa, and raised the SS RMSE from 0.58 to 0.75 kPa.
+  The switch goal leaves {extra6} openings over at 0.6 mm and {extra9} at 0.9 mm, so at most that
+  many steps can take a second pulse. The report searches what they can buy with perfect second
+  pulses: for every step, from the oracle's state at its start, 25 two-pulse plans (a first pulse
+  of 0.2-0.8 of the single best one, then, 0.1-1 s later, the pulse that settles exactly on the
+  target, found by bisection on the plant), and the best choice of at most that many. A second
+  pulse is itself still relaxing in the step's second half, so most splits raise the SS RMSE.
+  - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa), the RMSE falls only to
+    {best6:.2f} kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}. Even letting the
+    SS RMSE rise, the search reaches {free6:.2f} kPa (SS {fss6:.2f}).
+  - **0.9 mm:** keeping the SS RMSE within its bound ({ssb9:.2f} kPa), {best9:.2f} kPa against
+    hysteresis' {hy9:.2f} ({n_hy9} openings), {verdict9}, but only with both second pulses
+    landing as exactly as bisection on the plant lands them (SS RMSE {bss9:.3f} against
+    {ssb9:.3f}). The split steps, with the first pulse as a fraction of the single one and the
+    wait before the second: {plan9}. Letting the SS RMSE rise, {free9:.2f} kPa (SS {fss9:.2f}).
+  - inverse-plus keeps one pulse per step. The splits tried in it did far worse than these
+    perfect plans: a top-up aimed by the table from the first pulse's extrapolated end lands
+    0.4-2.4 kPa short, since the wall, still relaxing, takes part of it. Meeting the 0.9 mm goal
+    takes top-ups that land within about 0.1 kPa from a wall still moving.
 - **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp
   moves the reference 4950 kPa in all (55 cycles of +-22.5 kPa), and any on-off controller
   zigzags around it. Counted as instant jumps, even openings sized optimally along the chirp (in

@@ -72,10 +72,9 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     def fake(job):
         kind, o, sig, ctl = job[:4]
         plus = ctl == "inverse-plus"
-        res = {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
-        if kind == "main" and sig == "large-step":  # 10 samples per step, squares 10 (rmse 1) or 40
-            res["step_sq"], res["samples"] = [10.0 if plus else 40.0] * 10, 100
-        return res
+        if kind == "split":  # splitting changes nothing here
+            return {"steps": [[(0.0, 0.0)] * 25] * 10}
+        return {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
 
     out = {plus_report.key(j): fake(j) for j in plus_report.all_jobs()}
     text = "\n".join(plus_report.report(out))
@@ -85,8 +84,39 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     text = "\n".join(plus_report.report(out))
     assert "| 0.9 mm dynamic: switches <= 2x hysteresis | 10.00 | 8.00 | no |" in text
     assert "(the ablation rows): 1.00 / 1.00 kPa" in text  # the ablation's figures reach the findings
-    assert "the RMSE would be 1.00 kPa at 0.6 mm" in text  # hysteresis errs more on every step here
-    # Two steps' worth of extra openings take the two steps where plus errs most beyond hysteresis.
-    plus, hyst = {"step_sq": [50.0, 10.0, 30.0, 4.0], "samples": 10}, {"step_sq": [5.0, 5.0, 5.0, 5.0]}
-    assert plus_report.best_with_extra_openings(plus, hyst, 2) == pytest.approx(((5 + 10 + 5 + 4) / 10) ** 0.5)
-    assert plus_report.best_with_extra_openings(plus, hyst, 0) == pytest.approx((94 / 10) ** 0.5)
+    assert "1.00 kPa, against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
+
+
+def test_best_splits_picks_the_largest_gain_the_ss_bound_allows():
+    from types import SimpleNamespace
+
+    from sim.plus_report import best_splits, describe_splits
+    sig = SimpleNamespace(duration_s=2.0, steps=[(0.0, 1.0, 10.0), (1.0, 2.0, 5.0)], p0_kpa=5.0)
+    steps = [[(-4.0, 0.5), (-2.0, 0.0)], [(-1.0, -0.5), (1.0, 0.0)]]  # (change in SE, in SS SE)
+    rmse, ss = 5 ** 0.5, 1.0  # squared error 10 over 2 s; SS squared error 1 over its 1 s
+    def check(extra, bound, rmse_ss, chosen):
+        r = best_splits(steps, rmse, ss, sig, extra, bound)
+        assert r[:2] == pytest.approx(rmse_ss) and r[2] == chosen
+
+    check(1, 1.0, (4 ** 0.5, 1.0), [(0, 1)])
+    check(2, 1.0, (2.5 ** 0.5, 1.0), [(0, 0), (1, 0)])  # step 1's SS gain pays for step 0's larger split
+    check(1, None, (3 ** 0.5, 1.5 ** 0.5), [(0, 0)])
+    check(0, 1.0, (rmse, ss), [])
+    assert describe_splits([(0, 1), (1, 5)], sig) == "5->10 kPa at 0.2 / 0.25 s, 10->5 kPa at 0.35 / 0.1 s"
+
+
+def test_a_two_pulse_plan_of_a_large_step_settles_on_the_target():
+    from sim import oracle
+    plant = Plant(0.9)
+    plant.reset(5.0)
+    single, split = oracle.split_plans(plant, 41.0, 5.0, 5.0, (0.35,), (0.75,))
+    assert single[1:3] == (0, 0) and split[0] == int(single[0] * 0.35) and split[1] == 750 and split[3]
+    sim = Plant(0.9)
+    sim.reset(5.0)
+    for k in range(split[0] + split[1] + split[2]):
+        sim.step(1e-3, k < split[0] or k >= split[0] + split[1], False)
+    for _ in range(int(oracle.SETTLE_S * 1000)):
+        sim.step(1e-3, False, False)
+    assert sim.true_kpa == pytest.approx(41.0, abs=0.1)
+    assert split[4] < 0.6 * single[4]  # the split halves the step's squared error ...
+    assert split[5] > single[5]  # ... and the second pulse, still relaxing, costs SS error

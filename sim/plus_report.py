@@ -39,7 +39,8 @@ NO_ECONOMY = ALL & ~dict(OPTION_NAMES)["economy"]
 def _job(job):
     kind, o, sig, ctl, opts, args = job
     if kind == "split":
-        return job, {"steps": split_changes(o)}
+        singles, changes = split_changes(o)
+        return job, {"single": singles, "steps": changes}
     blob = calibrated_lut(o, None, None)
     s = repeat(get(sig), 3) if kind == "drift" else sig
     res, _ = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
@@ -52,17 +53,18 @@ SPLIT_WAITS_S = (0.1, 0.25, 0.5, 0.75, 1.0)  # between the two
 
 
 def split_changes(orifice):
-    """Per large-step step, from the oracle's own state at its start: for each two-pulse plan of
-    sim.oracle.split_plans, its change in squared error and in SS squared error (kPa^2 s)
-    against the step's single best pulse."""
+    """Per large-step step, from the oracle's own state at its start: the squared error (kPa^2 s)
+    of its single best pulse, and for each two-pulse plan of sim.oracle.split_plans the change
+    in squared error and in SS squared error against that pulse."""
     sig = get("large-step")
     states = []
     oracle.run(make_plant(orifice, None, None), sig, DT_S, states)
-    out = []
+    singles, changes = [], []
     for (a, b, ref), plant in zip(sig.steps, states):
         single, *plans = oracle.split_plans(plant, ref, plant.true_kpa, b - a, SPLIT_FRACTIONS, SPLIT_WAITS_S, DT_S)
-        out.append([(p[4] - single[4], p[5] - single[5]) for p in plans])
-    return out
+        singles.append(single[4])
+        changes.append([(p[4] - single[4], p[5] - single[5]) for p in plans])
+    return singles, changes
 
 
 def best_splits(steps, rmse, ss_rmse, signal, extra, ss_bound=None):
@@ -230,7 +232,10 @@ def report(out):
         figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
         p, h, inv = (get_("main", o, "large-step", c) for c in ("inverse-plus", "hysteresis", "inverse"))
         extra = int(1.2 * get_("main", o, "large-step", "oracle")["switches"] + 1e-9) - p["switches"]
-        steps = get_("split", o, "large-step", "oracle", 0)["steps"]
+        split = get_("split", o, "large-step", "oracle", 0)
+        steps = split["steps"]
+        rest = sorted(split["single"])[:max(0, len(split["single"]) - extra)]
+        figures["zero" + tag] = (sum(rest) / get("large-step").duration_s) ** 0.5
         ss_bound = min(inv["ss_rmse_kpa"], h["ss_rmse_kpa"])
         figures["extra" + tag] = extra
         best, bss, chosen = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"], get("large-step"), extra, ss_bound)
@@ -242,6 +247,8 @@ def report(out):
         figures["hy" + tag] = h["rmse_kpa"]
         figures["n_hy" + tag] = h["switches"]
         figures["verdict" + tag] = ("so the goals conflict" if best > h["rmse_kpa"] else "so the goals need not conflict")
+        figures["zverdict" + tag] = ("more than hysteresis' error whatever those openings do" if figures["zero" + tag] > h["rmse_kpa"]
+                                     else "less than hysteresis' error, so this bound does not settle it")
     ps, up, down = valve_rates(0.6)
     figures["up6"], figures["down6"] = up[11], down[11]  # at 27.5 kPa, the chirp's middle
     return lines + ["", FINDINGS.format(**figures)]
@@ -264,16 +271,19 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   pulse is itself still relaxing in the step's second half, so most splits raise the SS RMSE.
   - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa), the RMSE falls only to
     {best6:.2f} kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}. Even letting the
-    SS RMSE rise, the search reaches {free6:.2f} kPa (SS {fss6:.2f}).
+    SS RMSE rise, the search reaches {free6:.2f} kPa (SS {fss6:.2f}). And with no error at all on
+    the {extra6} steps where the oracle errs most, its single pulses on the other steps leave
+    {zero6:.2f} kPa, {zverdict6}.
   - **0.9 mm:** keeping the SS RMSE within its bound ({ssb9:.2f} kPa), {best9:.2f} kPa against
     hysteresis' {hy9:.2f} ({n_hy9} openings), {verdict9}, but only with both second pulses
     landing as exactly as bisection on the plant lands them (SS RMSE {bss9:.3f} against
     {ssb9:.3f}). The split steps, with the first pulse as a fraction of the single one and the
     wait before the second: {plan9}. Letting the SS RMSE rise, {free9:.2f} kPa (SS {fss9:.2f}).
   - inverse-plus keeps one pulse per step. The splits tried in it did far worse than these
-    perfect plans: a top-up aimed by the table from the first pulse's extrapolated end lands
-    0.4-2.4 kPa short, since the wall, still relaxing, takes part of it. Meeting the 0.9 mm goal
-    takes top-ups that land within about 0.1 kPa from a wall still moving.
+    perfect plans: a top-up aimed by the table from the first pulse's extrapolated end, 0.7-1.5 s
+    after it, lands 0.4-2.7 kPa short: the pressure still stands above where the wall will let it
+    settle, and the pulse then does less than the table's pulse from that settled pressure.
+    Meeting the 0.9 mm goal takes top-ups that land within about 0.1 kPa from a wall still moving.
 - **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp
   moves the reference 4950 kPa in all (55 cycles of +-22.5 kPa), and any on-off controller
   zigzags around it. Counted as instant jumps, even openings sized optimally along the chirp (in

@@ -73,7 +73,7 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
         kind, o, sig, ctl = job[:4]
         plus = ctl == "inverse-plus"
         if kind == "split":  # splitting changes nothing here
-            return {"steps": [[(0.0, 0.0)] * 25] * 10}
+            return {"single": [5.0] * 10, "steps": [[(0.0, 0.0)] * 25] * 10}
         return {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
 
     out = {plus_report.key(j): fake(j) for j in plus_report.all_jobs()}
@@ -85,6 +85,8 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     assert "| 0.9 mm dynamic: switches <= 2x hysteresis | 10.00 | 8.00 | no |" in text
     assert "(the ablation rows): 1.00 / 1.00 kPa" in text  # the ablation's figures reach the findings
     assert "1.00 kPa, against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
+    # the oracle's other 8 steps, 5 kPa^2 s each, over the 50 s signal
+    assert "0.89 kPa, less than hysteresis' error, so this bound does not settle it" in text
 
 
 def test_best_splits_picks_the_largest_gain_the_ss_bound_allows():

@@ -273,7 +273,8 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
     {best6:.2f} kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}. Even letting the
     SS RMSE rise, the search reaches {free6:.2f} kPa (SS {fss6:.2f}). And with no error at all on
     the {extra6} steps where the oracle errs most, its single pulses on the other steps leave
-    {zero6:.2f} kPa, {zverdict6}.
+    {zero6:.2f} kPa, {zverdict6}. (The paper's Table II has inverse above hysteresis here too:
+    6.30 against 6.14 kPa.)
   - **0.9 mm:** keeping the SS RMSE within its bound ({ssb9:.2f} kPa), {best9:.2f} kPa against
     hysteresis' {hy9:.2f} ({n_hy9} openings), {verdict9}, but only with both second pulses
     landing as exactly as bisection on the plant lands them (SS RMSE {bss9:.3f} against

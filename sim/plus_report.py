@@ -281,9 +281,9 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
     {ssb9:.3f}). The split steps, with the first pulse as a fraction of the single one and the
     wait before the second: {plan9}. Letting the SS RMSE rise, {free9:.2f} kPa (SS {fss9:.2f}).
   - inverse-plus keeps one pulse per step. The splits tried in it did far worse than these
-    perfect plans: a top-up aimed by the table from the first pulse's extrapolated end, 0.7-1.5 s
-    after it, lands 0.4-2.7 kPa short: the pressure still stands above where the wall will let it
-    settle, and the pulse then does less than the table's pulse from that settled pressure.
+    perfect plans: a top-up aimed by the table from where the first pulse will settle (even taken
+    exactly from the plant), 0.7-1.5 s after it, lands 0.4-2.7 kPa short: the pressure still stands
+    above that, and the pulse then does less than the table's pulse from that settled pressure.
     Meeting the 0.9 mm goal takes top-ups that land within about 0.1 kPa from a wall still moving.
 - **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp
   moves the reference 4950 kPa in all (55 cycles of +-22.5 kPa), and any on-off controller

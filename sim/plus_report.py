@@ -11,10 +11,10 @@ issue's; a miss is reported as a miss.
 
 import argparse
 import json
-from itertools import combinations, product
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from itertools import combinations, product
 from pathlib import Path
 
 import numpy as np
@@ -227,6 +227,7 @@ def report(out):
         ("e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["rmse_kpa"]),
         ("n_e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["switches"]))}
     figures["zig9"] = 4950 / (figures["bound9"] * 12 ** 0.5)
+    large = get("large-step")
     for o, tag in ((0.6, "6"), (0.9, "9")):
         figures["opt" + tag] = jump_bound(figures["bound" + tag])
         figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
@@ -235,14 +236,13 @@ def report(out):
         split = get_("split", o, "large-step", "oracle", 0)
         steps = split["steps"]
         rest = sorted(split["single"])[:max(0, len(split["single"]) - extra)]
-        figures["zero" + tag] = (sum(rest) / get("large-step").duration_s) ** 0.5
+        figures["zero" + tag] = (sum(rest) / large.duration_s) ** 0.5
         ss_bound = min(inv["ss_rmse_kpa"], h["ss_rmse_kpa"])
         figures["extra" + tag] = extra
-        best, bss, chosen = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"], get("large-step"), extra, ss_bound)
+        best, bss, chosen = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra, ss_bound)
         figures["best" + tag], figures["bss" + tag] = best, bss
-        figures["plan" + tag] = describe_splits(chosen, get("large-step"))
-        figures["free" + tag], figures["fss" + tag], _ = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"],
-                                                                     get("large-step"), extra)
+        figures["plan" + tag] = describe_splits(chosen, large)
+        figures["free" + tag], figures["fss" + tag], _ = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra)
         figures["ssb" + tag] = ss_bound
         figures["hy" + tag] = h["rmse_kpa"]
         figures["n_hy" + tag] = h["switches"]

@@ -275,8 +275,8 @@ def plus_step():
     done = [0]
 
     def progress(msg):
-        done[0] += 1
-        if done[0] % 20 == 0:
+        done[0] += msg.startswith("[")  # the job lines
+        if msg.startswith("[") and done[0] % 20 == 0:
             say(f"      {msg.split(']')[0]}]")
 
     lines = plus_report.report(plus_report.run_all(progress))

@@ -1,12 +1,13 @@
 """inverse-plus against the paper's controllers, its ablation and its drift cases (issue #7).
 
-    python -m sim.plus_report --out results/PLUS.md
+    python -m sim.plus_report --out results/PLUS.md [--seeds 2,3]
 
 Per orifice (0.6, 0.9 mm): every signal with hysteresis, inverse, inverse-plus and (steps) the
 oracle; inverse-plus with each refinement switched off in turn; and the drift cases, calibrated
 on the nominal plant and run on a drifted one without recalibrating (small-step played 3 times,
 SS RMSE after the first 20 pulses), with adaptation on and off.  The goals checked are the
-issue's; a miss is reported as a miss.
+issue's; a miss is reported as a miss.  --seeds checks the signal goals again on plants with
+other noise seeds, each calibrated afresh (make bench does, for seeds 2 and 3).
 """
 
 import argparse
@@ -22,7 +23,7 @@ import numpy as np
 from shared.inverse_plus import ALL, OPTION_NAMES
 from sim import oracle
 from sim.evaluate import DT_S, calibrated_lut, evaluate
-from sim.plugin import make_plant
+from sim.plugin import die, make_plant
 from sim.signals import get, repeat
 
 ORIFICES = (0.6, 0.9)
@@ -41,7 +42,8 @@ def _job(job):
     if kind == "split":
         singles, changes = split_changes(o)
         return job, {"single": singles, "steps": changes}
-    blob = calibrated_lut(o, None, None)
+    # a drift runs on the nominal plant's table; a main run on another noise seed, on its own
+    blob = calibrated_lut(o, None, args if kind == "main" else None)
     s = repeat(get(sig), 3) if kind == "drift" else sig
     res, _ = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
                       ss_after_pulses=20 if kind == "drift" else 0)
@@ -96,12 +98,21 @@ def describe_splits(chosen, signal):
     return ", ".join(out) or "no step"
 
 
-def all_jobs():
+def controllers(signal):
+    return ("hysteresis", "inverse", "inverse-plus") + (("oracle",) if signal != "dynamic" else ())
+
+
+def seed_args(seeds):
+    """Plant args of the nominal plant (None) and of each other noise seed."""
+    return [None] + [{"seed": n} for n in seeds]
+
+
+def all_jobs(seeds=()):
     jobs = [("split", o, "large-step", "oracle", 0, None) for o in ORIFICES]  # the longest first
     for o in ORIFICES:
         for s in SIGNALS:
-            for c in ("hysteresis", "inverse", "inverse-plus") + (("oracle",) if s != "dynamic" else ()):
-                jobs.append(("main", o, s, c, ALL, None))
+            for args in seed_args(seeds):
+                jobs += [("main", o, s, c, ALL, args) for c in controllers(s)]
             for name, bit in OPTION_NAMES:
                 jobs.append(("ablate", o, s, "inverse-plus", ALL & ~bit, None))
         for _, args in DRIFTS:
@@ -114,13 +125,19 @@ def key(job):
     return job[:5] + (json.dumps(job[5]),)
 
 
-def run_all(progress):
-    jobs = all_jobs()
-    for o in ORIFICES:
-        calibrated_lut(o, None, None, progress)  # once, before the workers need it
+def _calibrate(plant):
+    calibrated_lut(*plant)
+
+
+def run_all(progress, seeds=()):
+    """Every job's result by key(job); seeds: other plant noise seeds to check the goals on."""
+    jobs = all_jobs(seeds)
     out = {}
     t0 = time.time()
+    plants = [(o, None, a) for o in ORIFICES for a in seed_args(seeds)]
+    progress(f"tables for {len(plants)} plants (fast plan, cached in results/cache) ...")
     with ProcessPoolExecutor(2) as ex:
+        list(ex.map(_calibrate, plants))  # each table once, before the jobs need it
         for k, (job, res) in enumerate(ex.map(_job, jobs), 1):
             out[key(job)] = res
             what = ("two-pulse plans of every step" if job[0] == "split" else
@@ -167,31 +184,42 @@ def jump_bound(openings, orifice=None):
     return float(np.trapezoid(g ** (2 / 3), t) ** 1.5 / (openings * (12 * sig.duration_s) ** 0.5))
 
 
-def report(out):
+def signal_goals(get_, o, args=None):
+    """The issue's goals on the three signals at one orifice, [(name, inverse-plus, bound), ...],
+    from the main runs on the plant args names."""
+    out = []
+    for s in SIGNALS:
+        p, inv, hy = (get_("main", o, s, c, ALL, args) for c in ("inverse-plus", "inverse", "hysteresis"))
+        out.append((f"{o} mm {s}: RMSE <= inverse and hysteresis", p["rmse_kpa"], min(inv["rmse_kpa"], hy["rmse_kpa"])))
+        out.append((f"{o} mm {s}: SS RMSE <= inverse and hysteresis", p["ss_rmse_kpa"],
+                    min(inv["ss_rmse_kpa"], hy["ss_rmse_kpa"])))
+        if s == "dynamic":
+            out.append((f"{o} mm dynamic: switches <= 2x hysteresis", p["switches"], 2 * hy["switches"]))
+        else:
+            orc = get_("main", o, s, "oracle", ALL, args)
+            out.append((f"{o} mm {s}: switches <= 1.2x oracle", p["switches"], 1.2 * orc["switches"]))
+            if s == "large-step":
+                out.append((f"{o} mm large-step: RMSE <= 1.1x oracle", p["rmse_kpa"], 1.1 * orc["rmse_kpa"]))
+    return out
+
+
+def holds(v, bound):
+    return v <= bound + 1e-9
+
+
+def report(out, seeds=()):
     get_ = lambda kind, o, s, c, opts=ALL, args=None: out[key((kind, o, s, c, opts, args))]  # noqa: E731
-    lines = ["# inverse-plus (issue #7)", "", "Made by `python -m sim.plus_report --out results/PLUS.md`. Tables are "
-             "calibrated in-process (fast plan) on the nominal plant; RMSE and SS RMSE in kPa.", ""]
+    cmd = "python -m sim.plus_report --out results/PLUS.md" + (" --seeds " + ",".join(map(str, seeds)) if seeds else "")
+    lines = ["# inverse-plus (issue #7)", "", f"Made by `{cmd}`. Tables are calibrated in-process (fast plan) on the "
+             "nominal plant; RMSE and SS RMSE in kPa.", ""]
     checks = []
     for o in ORIFICES:
         lines += [f"## {o} mm", "", "| signal | controller | RMSE | SS RMSE | switches |", "|---|---|---|---|---|"]
         for s in SIGNALS:
-            for c in ("hysteresis", "inverse", "inverse-plus", "oracle"):
-                if c == "oracle" and s == "dynamic":
-                    continue
+            for c in controllers(s):
                 r = get_("main", o, s, c)
                 lines.append(f"| {s} | {c} | {r['rmse_kpa']:.2f} | {r['ss_rmse_kpa']:.2f} | {r['switches']} |")
-            p, inv, hy = get_("main", o, s, "inverse-plus"), get_("main", o, s, "inverse"), get_("main", o, s, "hysteresis")
-            checks.append((f"{o} mm {s}: RMSE <= inverse and hysteresis", p["rmse_kpa"],
-                           min(inv["rmse_kpa"], hy["rmse_kpa"]), "<="))
-            checks.append((f"{o} mm {s}: SS RMSE <= inverse and hysteresis", p["ss_rmse_kpa"],
-                           min(inv["ss_rmse_kpa"], hy["ss_rmse_kpa"]), "<="))
-            if s == "dynamic":
-                checks.append((f"{o} mm dynamic: switches <= 2x hysteresis", p["switches"], 2 * hy["switches"], "<="))
-            else:
-                orc = get_("main", o, s, "oracle")
-                checks.append((f"{o} mm {s}: switches <= 1.2x oracle", p["switches"], 1.2 * orc["switches"], "<="))
-                if s == "large-step":
-                    checks.append((f"{o} mm large-step: RMSE <= 1.1x oracle", p["rmse_kpa"], 1.1 * orc["rmse_kpa"], "<="))
+        checks += signal_goals(get_, o)
         lines.append("")
         lines += [f"### Ablation at {o} mm: each refinement off in turn", "",
                   "| switched off | " + " | ".join(f"{s} RMSE / SS / switches" for s in SIGNALS) + " |",
@@ -213,12 +241,20 @@ def report(out):
                             for x in (ALL, NO_ADAPT, NO_SUPPLY))
             lines.append(f"| {label} | {on:.2f} | {off:.2f} | {nos:.2f} | {on / nominal:.2f} |")
             if args:
-                checks.append((f"{o} mm {label}: SS within 10 % of nominal (or < 1 kPa)", on,
-                               max(1.1 * nominal, 1.0), "<="))
+                checks.append((f"{o} mm {label}: SS within 10 % of nominal (or < 1 kPa)", on, max(1.1 * nominal, 1.0)))
         lines.append("")
     lines += ["## The issue's goals, checked", "", "| goal | inverse-plus | bound | holds |", "|---|---|---|---|"]
-    for name, v, bound, _ in checks:
-        lines.append(f"| {name} | {v:.2f} | {bound:.2f} | {'yes' if v <= bound + 1e-9 else 'no'} |")
+    for name, v, bound in checks:
+        lines.append(f"| {name} | {v:.2f} | {bound:.2f} | {'yes' if holds(v, bound) else 'no'} |")
+    if seeds:
+        lines += ["", "### The same goals on other plant noise seeds", "",
+                  "Each seed's plant calibrated afresh (fast plan); cells are inverse-plus / bound.", "",
+                  "| goal | seed 1 (above) | " + " | ".join(f"seed {n}" for n in seeds) + " |",
+                  "|---|---|" + "---|" * len(seeds)]
+        for o in ORIFICES:
+            for row in zip(*(signal_goals(get_, o, a) for a in seed_args(seeds))):
+                cells = [f"{'holds' if holds(v, b) else 'misses'}: {v:.2f} / {b:.2f}" for _, v, b in row]
+                lines.append(f"| {row[0][0]} | " + " | ".join(cells) + " |")
     dyn = {o: {c: get_("main", o, "dynamic", c) for c in ("hysteresis", "inverse", "inverse-plus")} for o in ORIFICES}
     figures = {f"{k}{tag}": v for o, tag in ((0.6, "6"), (0.9, "9")) for k, v in (
         ("inv", dyn[o]["inverse"]["rmse_kpa"]), ("n_inv", dyn[o]["inverse"]["switches"]),
@@ -340,9 +376,15 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m sim.plus_report", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="results/PLUS.md")
+    ap.add_argument("--seeds", default="", help="other plant noise seeds to check the goals on, e.g. 2,3 "
+                                                "(each plant calibrated afresh)")
     a = ap.parse_args(argv)
-    out = run_all(lambda m: print(m, file=sys.stderr, flush=True))
-    text = "\n".join(report(out))
+    try:
+        seeds = tuple(int(n) for n in a.seeds.split(",")) if a.seeds else ()
+    except ValueError:
+        die(f"--seeds {a.seeds!r}: use integers joined by commas, e.g. 2,3")
+    out = run_all(lambda m: print(m, file=sys.stderr, flush=True), seeds)
+    text = "\n".join(report(out, seeds))
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(text)
     print(text)

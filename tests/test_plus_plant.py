@@ -60,6 +60,12 @@ def test_ss_after_pulses_and_repeat_by_hand():
     assert metrics.summary(run, sig, ss_after_pulses=2)["ss_rmse_kpa"] == pytest.approx(1.0)
 
 
+def test_bad_seeds_for_the_plus_report():
+    r = subprocess.run([sys.executable, "-m", "sim.plus_report", "--seeds", "2,x"], cwd=ROOT, capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "--seeds '2,x'" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
 def test_bad_plus_opts_on_the_command_line():
     r = subprocess.run([sys.executable, "-m", "sim.evaluate", "--controller", "inverse-plus", "--signal",
                         "small-step", "--plus-opts", "turbo"], cwd=ROOT, capture_output=True, text=True)
@@ -76,8 +82,10 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
             return {"single": [5.0] * 10, "steps": [[(0.0, 0.0)] * 25] * 10}
         return {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
 
-    out = {plus_report.key(j): fake(j) for j in plus_report.all_jobs()}
-    text = "\n".join(plus_report.report(out))
+    out = {plus_report.key(j): fake(j) for j in plus_report.all_jobs(seeds=(2,))}
+    assert "other plant noise seeds" not in "\n".join(plus_report.report(out))
+    text = "\n".join(plus_report.report(out, seeds=(2,)))
+    assert "| 0.6 mm dynamic: switches <= 2x hysteresis | holds: 10.00 / 20.00 | holds: 10.00 / 20.00 |" in text
     goals = [line for line in text.splitlines() if line.endswith(("| yes |", "| no |"))]
     assert len(goals) == 26 and all(line.endswith("| yes |") for line in goals)
     out[plus_report.key(("main", 0.9, "dynamic", "hysteresis", plus_report.ALL, None))]["switches"] = 4

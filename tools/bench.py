@@ -235,7 +235,8 @@ def plus_section():
     """inverse-plus against the paper's controllers, ablation and drift (also results/PLUS.md)."""
     from sim import plus_report
 
-    body = plus_report.report(plus_report.run_all(lambda m: None))
+    seeds = SEEDS[1:]  # the goals on the other plant noise seeds too (1 is the nominal plant's)
+    body = plus_report.report(plus_report.run_all(lambda m: None, seeds), seeds)
     Path(ROOT / "results").mkdir(exist_ok=True)
     Path(ROOT / "results/PLUS.md").write_text("\n".join(body))
     return ["#" + line if line.startswith("#") else line for line in body]

@@ -3,10 +3,11 @@
 
 import json
 
-SENSOR_TYPES = ("analog", "i2c")
-REFERENCE_SOURCES = ("serial", "analog", "sequence", "buttons")
 from shared.inverse_plus import parse_opts
 from shared.protocol import CONTROLLERS
+
+SENSOR_TYPES = ("analog", "i2c")
+REFERENCE_SOURCES = ("serial", "analog", "sequence", "buttons")
 
 
 class ConfigError(ValueError):

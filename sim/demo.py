@@ -8,7 +8,8 @@
    with the oracle (the physical limit) on the step signals.
 3. results/TABLE.md puts the figures beside the paper's Table II; results/*.png are the
    response plots (Figs. 7-9) and the tables (Fig. 5).
-4. results/PLUS.md: inverse-plus against them, its ablation and its drift cases (sim.plus_report).
+4. results/PLUS.md: inverse-plus against them, its ablation and its drift cases (sim.plus_report),
+   with results/plus-*.png.
 """
 
 import json
@@ -22,6 +23,7 @@ from pathlib import Path
 from host.plans import FAST_BUDGET
 from shared.lut import Lut
 from sim.evaluate import calibrated_lut, evaluate
+from sim.loop import thinned
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
@@ -84,9 +86,7 @@ def _run(job):
     orifice, signal, controller = job
     blob = (RESULTS / "cache" / f"lut-{orifice:g}.bin").read_bytes() if controller == "inverse" else None
     res, run = evaluate(controller, signal, orifice, lut_blob=blob)
-    step = 5  # keep every 5th 1 ms sample for the plots
-    thin = {k: v[::step] for k, v in run.items()}
-    return job, res, thin
+    return job, res, thinned(run)
 
 
 def board_session(out):
@@ -279,8 +279,7 @@ def plus_step():
         if msg.startswith("[") and done[0] % 20 == 0:
             say(f"      {msg.split(']')[0]}]")
 
-    lines = plus_report.report(plus_report.run_all(progress))
-    (RESULTS / "PLUS.md").write_text("\n".join(lines))
+    lines = plus_report.write(plus_report.run_all(progress), RESULTS / "PLUS.md")
     goals = [ln for ln in lines if ln.endswith("| yes |") or ln.endswith("| no |")]
     held = sum(ln.endswith("| yes |") for ln in goals)
     return f"inverse-plus: {held} of {len(goals)} of its issue's goals hold (results/PLUS.md says which and why)"
@@ -321,8 +320,8 @@ def main():
     print()
     print("\n".join(lines))
     say(plus)
-    say(f"\nwrote results/TABLE.md, results/PLUS.md, results/PLANT.md, results/{{large-step,small-step,dynamic}}.png "
-        f"and results/lut-*.png in {time.monotonic() - t0:.0f} s")
+    say(f"\nwrote results/TABLE.md, results/PLUS.md, results/PLANT.md, results/{{large-step,small-step,dynamic}}.png, "
+        f"results/plus-*.png and results/lut-*.png in {time.monotonic() - t0:.0f} s")
     return 0 if "error" not in board else 1
 
 

@@ -68,3 +68,8 @@ def run(plant, controller, reference, duration_s, p0_kpa, dt_s=1e-3, trace=None)
         out["discharge"].append(discharge)
         now = ticks_add(now, dt_us)
     return out
+
+
+def thinned(run, step=5):
+    """Every step-th record of a run, enough for a plot (a 1 ms loop gives 5 ms points)."""
+    return {k: v[::step] for k, v in run.items()}

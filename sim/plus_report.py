@@ -7,7 +7,8 @@ oracle; inverse-plus with each refinement switched off in turn; and the drift ca
 on the nominal plant and run on a drifted one without recalibrating (small-step played 3 times,
 SS RMSE after the first 20 pulses), with adaptation on and off.  The goals checked are the
 issue's; a miss is reported as a miss.  --seeds checks the signal goals again on plants with
-other noise seeds, each calibrated afresh (make bench does, for seeds 2 and 3).
+other noise seeds, each calibrated afresh (make bench does, for seeds 2 and 3).  Beside the
+report, plus-0.6.png and plus-0.9.png show the nominal runs.
 """
 
 import argparse
@@ -23,6 +24,7 @@ import numpy as np
 from shared.inverse_plus import ALL, OPTION_NAMES
 from sim import oracle
 from sim.evaluate import DT_S, calibrated_lut, evaluate
+from sim.loop import thinned
 from sim.plugin import die, make_plant
 from sim.signals import get, repeat
 
@@ -45,8 +47,10 @@ def _job(job):
     # a drift runs on the nominal plant's table; a main run on another noise seed, on its own
     blob = calibrated_lut(o, None, args if kind == "main" else None)
     s = repeat(get(sig), 3) if kind == "drift" else sig
-    res, _ = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
-                      ss_after_pulses=20 if kind == "drift" else 0)
+    res, run = evaluate(ctl, s, o, None, args, lut_blob=blob, plus_opts=opts,
+                        ss_after_pulses=20 if kind == "drift" else 0)
+    if kind == "main" and args is None:
+        res["run"] = thinned(run)  # for the plots
     return job, res
 
 
@@ -373,6 +377,55 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
 """
 
 
+PLOT_CONTROLLERS = (("hysteresis", "tab:orange", 1.0), ("inverse", "0.55", 1.0), ("inverse-plus", "tab:blue", 1.2))
+DYNAMIC_ZOOM_S = 6.0  # the chirp's last seconds, where it is fastest
+
+
+def plot(out, directory):
+    """results/plus-<orifice>.png: each signal's nominal runs of hysteresis, inverse and
+    inverse-plus over the reference (the chirp's end zoomed in); returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for o in ORIFICES:
+        fig, axes = plt.subplots(len(SIGNALS), 1, figsize=(13, 9))
+        for ax, s in zip(axes, SIGNALS):
+            t0 = get(s).duration_s - DYNAMIC_ZOOM_S if s == "dynamic" else 0.0
+            for i, (c, colour, lw) in enumerate(PLOT_CONTROLLERS):
+                r = out[key(("main", o, s, c, ALL, None))]
+                run = r["run"]
+                k = next(j for j, t in enumerate(run["t"]) if t >= t0)
+                if i == 0:
+                    ax.plot(run["t"][k:], run["ref"][k:], "k--", lw=0.9, label="reference")
+                ax.plot(run["t"][k:], run["p"][k:], color=colour, lw=lw,
+                        label=f"{c}: RMSE {r['rmse_kpa']:.2f} kPa, {r['switches']} openings")
+            ax.set_title(s + (f" (the last {DYNAMIC_ZOOM_S:g} s; figures for the whole run)" if t0 else ""), fontsize=10)
+            ax.set_ylabel("kPa")
+            ax.grid(alpha=0.3)
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+        axes[-1].set_xlabel("time (s)")
+        fig.suptitle(f"inverse-plus at {o} mm: pressure against the reference")
+        fig.tight_layout()
+        path = Path(directory) / f"plus-{o:g}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def write(out, path, seeds=()):
+    """Write the report to path and its plots beside it; returns the report's lines."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lines = report(out, seeds)
+    pictures = [f"![inverse-plus at {o} mm]({p.name})" for o, p in zip(ORIFICES, plot(out, path.parent))]
+    path.write_text("\n".join(lines[:4] + pictures + [""] + lines[4:]))
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m sim.plus_report", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="results/PLUS.md")
@@ -384,10 +437,7 @@ def main(argv=None):
     except ValueError:
         die(f"--seeds {a.seeds!r}: use integers joined by commas, e.g. 2,3")
     out = run_all(lambda m: print(m, file=sys.stderr, flush=True), seeds)
-    text = "\n".join(report(out, seeds))
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(text)
-    print(text)
+    print("\n".join(write(out, a.out, seeds)))
 
 
 if __name__ == "__main__":

@@ -72,7 +72,9 @@ def test_bad_plus_opts_on_the_command_line():
     assert r.returncode == 2 and "--plus-opts 'turbo'" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
+def fake_results(seeds=()):
+    # Every job's result as run_all returns it, inverse-plus twice as good as the rest, and a
+    # run record (a ramp) wherever run_all keeps one.
     from sim import plus_report
 
     def fake(job):
@@ -80,9 +82,19 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
         plus = ctl == "inverse-plus"
         if kind == "split":  # splitting changes nothing here
             return {"single": [5.0] * 10, "steps": [[(0.0, 0.0)] * 25] * 10}
-        return {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
+        res = {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
+        if kind == "main" and job[5] is None:
+            t = [0.005 * k for k in range(int(signals.get(sig).duration_s / 0.005))]
+            res["run"] = {"t": t, "ref": [10 + x for x in t], "p": [9 + x for x in t]}
+        return res
 
-    out = {plus_report.key(j): fake(j) for j in plus_report.all_jobs(seeds=(2,))}
+    return {plus_report.key(j): fake(j) for j in plus_report.all_jobs(seeds)}
+
+
+def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
+    from sim import plus_report
+
+    out = fake_results(seeds=(2,))
     assert "other plant noise seeds" not in "\n".join(plus_report.report(out))
     text = "\n".join(plus_report.report(out, seeds=(2,)))
     assert "| 0.6 mm dynamic: switches <= 2x hysteresis | holds: 10.00 / 20.00 | holds: 10.00 / 20.00 |" in text
@@ -95,6 +107,20 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     assert "1.00 kPa, against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
     # the oracle's other 8 steps, 5 kPa^2 s each, over the 50 s signal
     assert "0.89 kPa, less than hysteresis' error, so this bound does not settle it" in text
+
+
+def test_plus_report_writes_its_plots_beside_it(tmp_path):
+    from sim import plus_report
+
+    lines = plus_report.write(fake_results(), tmp_path / "PLUS.md")
+    text = (tmp_path / "PLUS.md").read_text()
+    for o in plus_report.ORIFICES:
+        png = tmp_path / f"plus-{o:g}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000
+        assert f"![inverse-plus at {o} mm](plus-{o:g}.png)" in text
+    assert "![" not in "\n".join(lines)  # the lines for BENCHMARKS.md, whose folder has no plots
+    assert text.replace("\n".join(f"![inverse-plus at {o} mm](plus-{o:g}.png)" for o in plus_report.ORIFICES) + "\n\n", "") \
+        == "\n".join(lines)
 
 
 def test_best_splits_picks_the_largest_gain_the_ss_bound_allows():

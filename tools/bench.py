@@ -236,9 +236,7 @@ def plus_section():
     from sim import plus_report
 
     seeds = SEEDS[1:]  # the goals on the other plant noise seeds too (1 is the nominal plant's)
-    body = plus_report.report(plus_report.run_all(lambda m: None, seeds), seeds)
-    Path(ROOT / "results").mkdir(exist_ok=True)
-    Path(ROOT / "results/PLUS.md").write_text("\n".join(body))
+    body = plus_report.write(plus_report.run_all(lambda m: None, seeds), ROOT / "results/PLUS.md", seeds)
     return ["#" + line if line.startswith("#") else line for line in body]
 
 

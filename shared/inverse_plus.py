@@ -10,7 +10,8 @@
 #             valve the error needs once the pressure is half a band behind where the reference
 #             will be when the valve has opened (open_lag_us ahead), and close it once the
 #             pressure, run on at its present rate until the valve has closed (close_lag_us),
-#             will be half a band past where the reference will be then.  Each opening is one
+#             will be half a band past where the reference will be then, or only a quarter band
+#             past the extreme of a turn the reference's slowing foretells.  Each opening is one
 #             pulse whose length the pressure itself decides; no waiting for relaxation.  The
 #             band (band_pa, or from the table: about two shortest pulses' change with ECONOMY,
 #             one and a half without) sets the trade between error and openings.
@@ -73,8 +74,11 @@ _EARLY_GAP = const(4)  # ending 0.6 s after the pulse: estimates from 1.0 s on
 _FLAT_PA = const(20)  # a relaxation moving less than this per gap is over
 _BIG_PA = const(30000)  # ... and one moving more is no relaxation (and d2 * d2 stays < 2**30)
 _RATE_US = const(3000)  # the pressure's rate, for TRACK, over this much time
-_BAND_ECONOMY_32 = const(69)  # TRACK's band in 1/32 of the table's mean shortest charge change
+_BAND_ECONOMY_32 = const(70)  # TRACK's band in 1/32 of the table's mean shortest charge change
 _BAND_FINE_32 = const(48)  # ... without ECONOMY
+_TURN_MS = const(1000)  # a turn of the reference further ahead than this is not foreseen ...
+_SLOPE_MAX = const(1 << 19)  # ... nor one of a reference this steep (Pa/s; -s * 1000 stays small)
+_DSLOPE_MAX = const(1 << 18)  # the most a slope may change in one period, Pa/s
 _LONG_US = const(1 << 28)  # "long ago" (a time difference of ticks is only valid up to 2**29 us)
 _REST = const(0)
 _RELAX = const(1)
@@ -127,6 +131,9 @@ class InversePlus:
         self.on_units = 0  # its on-time in table units, before supply scaling
         self.ref_then = 0  # reference at the previous decision, for the slope
         self.slope = 0  # Pa/s
+        self.accel = 0  # Pa/s^2, of the reference
+        self.turn = False  # the reference turns within _TURN_MS ...
+        self.ext_pa = 0  # ... at this extreme
         self.tracking = False  # TRACK follows a moving reference, every tick
         self.rate = 0  # the pressure's rate, Pa/s, over the last _RATE_US ...
         self.rate_p = 0  # ... from this reading
@@ -276,8 +283,22 @@ class InversePlus:
         if self.timer.state == PULSE:
             v = self.timer.valve
             lag = self.close_lag_ms
-            past = p_pa + self.rate * lag // 1000 - (ref_pa + self.slope * lag // 1000)
-            if (past if v == CHARGE else -past) >= half:
+            run = p_pa + self.rate * lag // 1000
+            fut = ref_pa + self.slope * lag // 1000
+            # Half a band past the reference then, but no further than a quarter band past the
+            # extreme of a turn ahead: past it the reference comes back, and the pressure would
+            # sit on one side of it all the while.
+            if v == CHARGE:
+                goal = fut + half
+                if self.turn and self.slope > 0 and self.ext_pa + (half >> 1) < goal:
+                    goal = self.ext_pa + (half >> 1)
+                close = run >= goal
+            else:
+                goal = fut - half
+                if self.turn and self.slope < 0 and self.ext_pa - (half >> 1) > goal:
+                    goal = self.ext_pa - (half >> 1)
+                close = run <= goal
+            if close:
                 self.timer.abort()
                 self._closed(now_us)
             else:
@@ -344,6 +365,8 @@ class InversePlus:
         if step:
             self.tracking = False
             self.slope = 0
+            self.accel = 0
+            self.turn = False
             self.ref_then = ref_pa
             self.look_ref = ref_pa
             self.last_valve = 0
@@ -361,9 +384,20 @@ class InversePlus:
         decide = ticks_diff(now_us, self.next_decision) >= 0
         if decide:
             self.next_decision = ticks_add(now_us, self.period_us)
-            s = (ref_pa - self.ref_then) * (1000000 // self.period_us)
-            self.slope = (self.slope + s) >> 1
+            per_s = 1000000 // self.period_us
+            s = (self.slope + (ref_pa - self.ref_then) * per_s) >> 1
+            d = s - self.slope  # clamped (no reference turns this fast): d * per_s stays small
+            d = _DSLOPE_MAX if d > _DSLOPE_MAX else -_DSLOPE_MAX if d < -_DSLOPE_MAX else d
+            self.accel = (self.accel + d * per_s) >> 1
+            self.slope = s
             self.ref_then = ref_pa
+            # A turn of the reference ahead (slowing down): when, and its extreme.
+            self.turn = False
+            if -_SLOPE_MAX < s < _SLOPE_MAX and s != 0 and self.accel != 0 and (s > 0) != (self.accel > 0):
+                t_ms = -s * 1000 // self.accel
+                if t_ms < _TURN_MS:
+                    self.turn = True
+                    self.ext_pa = ref_pa + s * t_ms // 2000
             self.tracking = self.opts & TRACK != 0 and (self.slope > 100 or self.slope < -100)
         if self.tracking:
             self._track(now_us, p_pa, ref_pa)

@@ -340,9 +340,17 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   {bound6} openings (0.6 mm) and {ramp9:.2f} kPa at {bound9} (0.9 mm). TRACK now works so: every
   tick it holds the pressure in a band around where the reference will be once the valve has
   moved, opening at one edge and closing at the other: {p6:.2f} kPa with {n_p6} openings at
-  0.6 mm, {p9:.2f} with {n_p9} at 0.9 mm (inverse: {n_inv6} and {n_inv9} openings). The band,
-  69/32 of the table's mean shortest charge change, sits in a narrow window: at 68/32 the 0.6 mm
-  run opened 791 times (bound 794), at 70/32 the 0.9 mm RMSE was 2.15 (measured on these tables).
+  0.6 mm, {p9:.2f} with {n_p9} at 0.9 mm (inverse: {n_inv6} and {n_inv9} openings). Where the
+  reference slows towards a crest or a trough, the closing edge is no further than a quarter band
+  past that extreme: the reference comes back from it, and a pressure half a band past the
+  reference there stayed on one side of it through the whole turn (the chirp spends a quarter
+  of its time within half a band of a crest or trough at 0.6 mm, over a third at 0.9 mm).
+  Measured with the band at 69/32: half a band past the reference wherever it turns, 1.16 kPa
+  with 783 openings at 0.6 mm and 2.13 with 571 at 0.9 mm; at most a quarter band past the
+  extreme, 1.12 with 769 and 2.04 with 575; at most the extreme itself, 1.15 with 787 and 2.05
+  with 573. The band, 70/32 of the table's mean shortest charge change, balances the two
+  orifices' margins: at 67/32 the 0.6 mm run opened 793 times (bound 794), at 74/32 the 0.9 mm
+  RMSE was 2.16 (bound 2.14; measured on these tables).
   Without ECONOMY the band is 48/32 (the ablation rows): {e6:.2f} / {e9:.2f} kPa at
   0.6 / 0.9 mm with {n_e6} / {n_e9} openings. Where accuracy matters more than valve life,
   switch ECONOMY off.

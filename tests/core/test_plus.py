@@ -360,6 +360,53 @@ def test_track_holds_a_ramp_within_its_band_and_a_wider_band_opens_less():
     assert plus(ALL).half_band > plus(ALL & ~ECONOMY).half_band > res // 2
 
 
+def wave(k):
+    # The slope of a smooth wave at tick k: a triangle, +-20 kPa/s, 0 at k % 2000 == 500 (a crest)
+    x = k % 2000
+    return 40 * (1000 - (x if x < 1000 else 2000 - x)) - 20000
+
+
+def test_track_closes_short_of_the_far_edge_where_the_reference_turns():
+    # On a valve without lag: on the way up, a charge closes half a band past the reference;
+    # near a crest, a quarter band past the crest, which the reference will not pass.
+    ctl, p, now = plus(TRACK, band_pa=4000, open_lag_us=0, close_lag_us=0), Plant(20000), 0
+    ref, crests, ahead = 20000, {}, 0
+    for k in range(8000):
+        ref += wave(k) // 1000
+        out = ctl.update(now, p.p, ref)
+        p.step(out)
+        now = ticks_add(now, TICK)
+        if k < 2000:
+            continue
+        if wave(k) > 10000:
+            ahead = max(ahead, p.p - ref)
+        if 250 <= k % 2000 < 750:
+            top, highest = crests.get(k // 2000, (0, 0))
+            crests[k // 2000] = (max(top, ref), max(highest, p.p))
+    assert len(crests) == 3
+    for top, highest in crests.values():
+        assert highest - top <= 1000 + 2 * 134, (top, highest)
+    assert ahead >= 1800, ahead  # away from the crests the whole band
+
+
+def test_track_foreseeing_turns_allocates_nothing():
+    ctl, plant = plus(ALL), Plant(20000)
+
+    def loop():
+        now, ref, foreseen = 0, 20000, 0
+        for k in range(6000):
+            ref += wave(k) // 1000
+            out = ctl.update(now, plant.p, ref)
+            plant.step(out)
+            if ctl.tracking and ctl.turn and out:
+                foreseen += 1
+            now = ticks_add(now, TICK)
+        return foreseen
+
+    ctl.update(0, plant.p, 20000)
+    assert locked(loop) > 0
+
+
 def test_a_long_rest_does_not_stall_tracking():
     # Ten minutes at rest (past 2**29 us, where a tick difference wraps), then a ramp.
     ctl = plus(ALL)

@@ -347,7 +347,7 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   of its time within half a band of a crest or trough at 0.6 mm, over a third at 0.9 mm).
   Measured with the band at 69/32: half a band past the reference wherever it turns, 1.16 kPa
   with 783 openings at 0.6 mm and 2.13 with 571 at 0.9 mm; at most a quarter band past the
-  extreme, 1.12 with 769 and 2.04 with 575; at most the extreme itself, 1.15 with 787 and 2.05
+  extreme, 1.12 with 769 and 2.04 with 576; at most the extreme itself, 1.15 with 787 and 2.05
   with 573. The band, 70/32 of the table's mean shortest charge change, balances the two
   orifices' margins: at 67/32 the 0.6 mm run opened 793 times (bound 794), at 74/32 the 0.9 mm
   RMSE was 2.16 (bound 2.14; measured on these tables).

@@ -1,6 +1,7 @@
 """The physical limit for step signals: per step, the single pulse that settles exactly on the
-target, found by bisection on a copy of the plant (DESIGN: "Oracle").  split_plans does the same
-for a step taken in two pulses, for the report that asks what a spare opening could buy."""
+target, found by bisection on a copy of the plant (DESIGN: "Oracle").  step_plans weighs other
+ways to take a step (a longer or shorter pulse, or two), for the report that asks what they could
+buy."""
 
 import copy
 
@@ -84,13 +85,16 @@ def step_errors(plant, target_kpa, pulses, step_s, dt_s=1e-3):
     return total, ss
 
 
-def split_plans(plant, target_kpa, now_kpa, step_s, fractions, waits_s, dt_s=1e-3):
-    """One step in two openings: the first a fraction of the best single pulse, the second, after
-    a wait, the pulse that then settles on the target.  Yields (first ticks, wait ticks, second
-    ticks, second charges?, squared error, SS squared error) per fraction and wait, after the
-    single pulse's own (first ticks = its length, wait = second = 0)."""
+def step_plans(plant, target_kpa, now_kpa, step_s, scales, fractions, waits_s, dt_s=1e-3):
+    """Ways to take one step, each yielded as (first ticks, wait ticks, second ticks, second
+    charges?, squared error, SS squared error): first the best single pulse (wait = second = 0);
+    then that pulse stretched by each of scales (still one opening); then two openings, the
+    first a fraction of the best single pulse and the second, after a wait, the pulse that then
+    settles on the target."""
     charge, ticks = best_pulse(plant, target_kpa, now_kpa, dt_s)
-    yield (ticks, 0, 0, charge) + step_errors(plant, target_kpa, [(0, ticks, charge)], step_s, dt_s)
+    for s in (1.0,) + tuple(scales):
+        t = max(1, int(round(ticks * s)))
+        yield (t, 0, 0, charge) + step_errors(plant, target_kpa, [(0, t, charge)], step_s, dt_s)
     for f in fractions:
         t1 = int(ticks * f)
         sim = copy.deepcopy(plant)

@@ -41,8 +41,8 @@ NO_ECONOMY = ALL & ~dict(OPTION_NAMES)["economy"]
 
 def _job(job):
     kind, o, sig, ctl, opts, args = job
-    if kind == "split":
-        singles, changes = split_changes(o)
+    if kind == "plans":
+        singles, changes = plan_changes(o)
         return job, {"single": singles, "steps": changes}
     # a drift runs on the nominal plant's table; a main run on another noise seed, on its own
     blob = calibrated_lut(o, None, args if kind == "main" else None)
@@ -54,52 +54,95 @@ def _job(job):
     return job, res
 
 
+SINGLE_SCALES = (0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.94, 0.96, 0.98, 1.02, 1.04, 1.1, 1.2)  # of the best
 SPLIT_FRACTIONS = (0.2, 0.35, 0.5, 0.65, 0.8)  # of the single pulse, for the first of two
 SPLIT_WAITS_S = (0.1, 0.25, 0.5, 0.75, 1.0)  # between the two
 
 
-def split_changes(orifice):
+def plan_changes(orifice):
     """Per large-step step, from the oracle's own state at its start: the squared error (kPa^2 s)
-    of its single best pulse, and for each two-pulse plan of sim.oracle.split_plans the change
-    in squared error and in SS squared error against that pulse."""
+    of its single best pulse, and for each other plan of sim.oracle.step_plans (the scaled
+    single pulses, then the splits) the change in squared error and in SS squared error against
+    that pulse, and the openings it adds (0 or 1)."""
     sig = get("large-step")
     states = []
     oracle.run(make_plant(orifice, None, None), sig, DT_S, states)
     singles, changes = [], []
     for (a, b, ref), plant in zip(sig.steps, states):
-        single, *plans = oracle.split_plans(plant, ref, plant.true_kpa, b - a, SPLIT_FRACTIONS, SPLIT_WAITS_S, DT_S)
+        single, *plans = oracle.step_plans(plant, ref, plant.true_kpa, b - a, SINGLE_SCALES, SPLIT_FRACTIONS,
+                                           SPLIT_WAITS_S, DT_S)
         singles.append(single[4])
-        changes.append([(p[4] - single[4], p[5] - single[5]) for p in plans])
+        changes.append([(p[4] - single[4], p[5] - single[5], 1 if p[2] else 0) for p in plans])
     return singles, changes
 
 
-def best_splits(steps, rmse, ss_rmse, signal, extra, ss_bound=None):
-    """(RMSE, SS RMSE, [(step index, plan index), ...]) of a run if up to `extra` more openings
-    each split one step as a plan of `steps` (split_changes) does: the choice that lowers the
-    RMSE most while the SS RMSE stays within ss_bound (None: whatever it becomes)."""
-    span = signal.duration_s
-    ss_span = sum(b - a for a, b, _ in signal.steps) / 2  # the SS window: each step's second half
+def _pareto(cands):
+    # Those (change in squared error, in SS squared error, ...) that no other beats on both.
+    out = []
+    for c in sorted(cands, key=lambda c: (c[1], c[0])):
+        if not out or c[0] < out[-1][0]:
+            out.append(c)
+    return out
+
+
+def _choices(steps, extra):
+    """Every choice of plans worth weighing, as (change in squared error, in SS squared error,
+    [(step index, plan index), ...]): per count of added openings, only the choices that no other
+    beats on both are carried from step to step, so the best under any SS bound is among them."""
+    fronts = {0: [(0.0, 0.0, ())]}  # openings added -> choices
+    for i, options in enumerate(steps):
+        grown = {}
+        for used, front in fronts.items():
+            for d, e, chosen in front:
+                grown.setdefault(used, []).append((d, e, chosen))
+                for k, (dd, de, n) in enumerate(options):
+                    if used + n <= extra:
+                        grown.setdefault(used + n, []).append((d + dd, e + de, chosen + ((i, k),)))
+        fronts = {used: _pareto(c) for used, c in grown.items()}
+    return [c for f in fronts.values() for c in f]
+
+
+def _spans(signal):
+    # the signal's length and its SS window's (each step's second half), s
+    return signal.duration_s, sum(b - a for a, b, _ in signal.steps) / 2
+
+
+def best_plans(steps, rmse, ss_rmse, signal, extra, ss_bound=None):
+    """(RMSE, SS RMSE, [(step index, plan index), ...]) of a run if each step took the plan of
+    `steps` (plan_changes) chosen for it, or its single best pulse: the choice that lowers the
+    RMSE most while the plans add at most `extra` openings and the SS RMSE stays within ss_bound
+    (None: whatever it becomes); None if no choice keeps it."""
+    span, ss_span = _spans(signal)
     sse, ss = rmse ** 2 * span, ss_rmse ** 2 * ss_span
-    best = (sse, ss, [])
-    for r in range(1, min(extra, len(steps)) + 1):
-        for chosen in combinations(range(len(steps)), r):
-            for picks in product(*(range(len(steps[i])) for i in chosen)):
-                d = sse + sum(steps[i][k][0] for i, k in zip(chosen, picks))
-                e = ss + sum(steps[i][k][1] for i, k in zip(chosen, picks))
-                if d < best[0] and (ss_bound is None or e <= ss_bound ** 2 * ss_span + 1e-9):
-                    best = (d, e, list(zip(chosen, picks)))
-    return (best[0] / span) ** 0.5, (best[1] / ss_span) ** 0.5, best[2]
+    room = float("inf") if ss_bound is None else ss_bound ** 2 * ss_span - ss + 1e-9
+    fits = [c for c in _choices(steps, extra) if c[1] <= room]
+    if not fits:
+        return None
+    d, e, chosen = min(fits, key=lambda c: c[0])
+    return ((sse + d) / span) ** 0.5, ((ss + e) / ss_span) ** 0.5, list(chosen)
 
 
-def describe_splits(chosen, signal):
-    """'5->41 kPa at 0.35 / 0.75 s, ...': the steps best_splits chose, each with its first pulse as
-    a fraction of the single one and the wait before the second."""
-    n = len(SPLIT_WAITS_S)
+def least_ss(steps, rmse, ss_rmse, signal, extra, rmse_bound):
+    """The least SS RMSE of a choice as best_plans weighs them whose RMSE is within rmse_bound,
+    or None if there is none."""
+    span, ss_span = _spans(signal)
+    sse, ss = rmse ** 2 * span, ss_rmse ** 2 * ss_span
+    fits = [c[1] for c in _choices(steps, extra) if c[0] <= rmse_bound ** 2 * span - sse + 1e-9]
+    return ((ss + min(fits)) / ss_span) ** 0.5 if fits else None
+
+
+def describe_plans(chosen, signal):
+    """'5->41 kPa in two, at 0.35 / 0.75 s; 50->5 kPa at 0.98x; ...': the steps best_plans
+    chose, each with its single pulse's scale, or its first pulse as a fraction of the single
+    one and the wait before the second."""
+    n, m = len(SPLIT_WAITS_S), len(SINGLE_SCALES)
     out = []
     for i, k in chosen:
         before = signal.steps[i - 1][2] if i else signal.p0_kpa
-        out.append(f"{before:g}->{signal.steps[i][2]:g} kPa at {SPLIT_FRACTIONS[k // n]:g} / {SPLIT_WAITS_S[k % n]:g} s")
-    return ", ".join(out) or "no step"
+        what = (f"at {SINGLE_SCALES[k]:g}x" if k < m else
+                f"in two, at {SPLIT_FRACTIONS[(k - m) // n]:g} / {SPLIT_WAITS_S[(k - m) % n]:g} s")
+        out.append(f"{before:g}->{signal.steps[i][2]:g} kPa {what}")
+    return "; ".join(out) or "no step"
 
 
 def controllers(signal):
@@ -112,7 +155,7 @@ def seed_args(seeds):
 
 
 def all_jobs(seeds=()):
-    jobs = [("split", o, "large-step", "oracle", 0, None) for o in ORIFICES]  # the longest first
+    jobs = [("plans", o, "large-step", "oracle", 0, None) for o in ORIFICES]  # the longest first
     for o in ORIFICES:
         for s in SIGNALS:
             for args in seed_args(seeds):
@@ -144,7 +187,7 @@ def run_all(progress, seeds=()):
         list(ex.map(_calibrate, plants))  # each table once, before the jobs need it
         for k, (job, res) in enumerate(ex.map(_job, jobs), 1):
             out[key(job)] = res
-            what = ("two-pulse plans of every step" if job[0] == "split" else
+            what = ("other plans of every step" if job[0] == "plans" else
                     f"RMSE {res['rmse_kpa']:.2f}, SS {res['ss_rmse_kpa']:.2f}, {res['switches']} switches")
             progress(f"[{k}/{len(jobs)}] {job[0]} {job[1]} mm {job[2]} {job[3]} opts={job[4]} -> {what} "
                      f"({time.time() - t0:.0f} s)")
@@ -273,22 +316,30 @@ def report(out, seeds=()):
         figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
         p, h, inv = (get_("main", o, "large-step", c) for c in ("inverse-plus", "hysteresis", "inverse"))
         extra = int(1.2 * get_("main", o, "large-step", "oracle")["switches"] + 1e-9) - p["switches"]
-        split = get_("split", o, "large-step", "oracle", 0)
-        steps = split["steps"]
-        rest = sorted(split["single"])[:max(0, len(split["single"]) - extra)]
-        figures["zero" + tag] = (sum(rest) / large.duration_s) ** 0.5
+        plans = get_("plans", o, "large-step", "oracle", 0)["steps"]
         ss_bound = min(inv["ss_rmse_kpa"], h["ss_rmse_kpa"])
-        figures["extra" + tag] = extra
-        best, bss, chosen = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra, ss_bound)
-        figures["best" + tag], figures["bss" + tag] = best, bss
-        figures["plan" + tag] = describe_splits(chosen, large)
-        figures["free" + tag], figures["fss" + tag], _ = best_splits(steps, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra)
-        figures["ssb" + tag] = ss_bound
-        figures["hy" + tag] = h["rmse_kpa"]
-        figures["n_hy" + tag] = h["switches"]
-        figures["verdict" + tag] = ("so the goals conflict" if best > h["rmse_kpa"] else "so the goals need not conflict")
-        figures["zverdict" + tag] = ("more than hysteresis' error whatever those openings do" if figures["zero" + tag] > h["rmse_kpa"]
-                                     else "less than hysteresis' error, so this bound does not settle it")
+        pick = lambda bound: best_plans(plans, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra, bound)  # noqa: E731
+        within = pick(ss_bound) or (float("inf"), p["ss_rmse_kpa"], [])  # inf: even its own SS is over it
+        best, bss, chosen = within
+        free, fss, _ = pick(None)
+        edge = least_ss(plans, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra, h["rmse_kpa"])
+        figures.update({k + tag: v for k, v in (
+            ("extra", extra), ("ssb", ss_bound), ("best", best), ("bss", bss), ("plan", describe_plans(chosen, large) if chosen else "none"),
+            ("free", free), ("fss", fss), ("hy", h["rmse_kpa"]), ("n_hy", h["switches"]),
+            ("verdict", "so the goals conflict" if best > h["rmse_kpa"] else "so the goals need not conflict"),
+            ("fverdict", "above hysteresis' error: no such plan meets the goal, whatever its SS error"
+             if free > h["rmse_kpa"] else "below hysteresis' error"))})
+        if edge is not None and edge <= ss_bound:
+            # how far a second pulse may miss: the squared error the SS bound leaves that plan, shared
+            # out over its second pulses' second halves
+            room = (ss_bound ** 2 - edge ** 2) * _spans(large)[1]
+            half_step = (large.steps[0][1] - large.steps[0][0]) / 2
+            figures["room" + tag] = (f"of the plans below hysteresis' RMSE, the one with the least SS error leaves "
+                                     f"{room:.2f} kPa^2 s of the SS bound's squared error: a second pulse that "
+                                     f"lands {(room / (max(1, extra) * half_step)) ** 0.5:.2f} kPa off through a "
+                                     f"step's second half uses its share.")
+        else:
+            figures["room" + tag] = "no plan below hysteresis' RMSE keeps the SS bound."
     ps, up, down = valve_rates(0.6)
     figures["up6"], figures["down6"] = up[11], down[11]  # at 27.5 kPa, the chirp's middle
     return lines + ["", FINDINGS.format(**figures)]
@@ -303,28 +354,31 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   55 kPa at 0.9 mm: the oracle's own figures). Hysteresis has lower RMSE because it closes at the
   first crossing and feeds the wall in several openings. inverse-plus keeps the one-pulse-per-step
   economy and lands where the oracle does (RMSE within 1.1x the oracle, SS RMSE like the oracle).
-  The switch goal leaves {extra6} openings over at 0.6 mm and {extra9} at 0.9 mm, so at most that
-  many steps can take a second pulse. The report searches what they can buy with perfect second
-  pulses: for every step, from the oracle's state at its start, 25 two-pulse plans (a first pulse
-  of 0.2-0.8 of the single best one, then, 0.1-1 s later, the pulse that settles exactly on the
-  target, found by bisection on the plant), and the best choice of at most that many. A second
-  pulse is itself still relaxing in the step's second half, so most splits raise the SS RMSE.
+  The switch goal leaves {extra6} openings over at 0.6 mm and {extra9} at 0.9 mm. The report
+  searches what other plans could buy, each carried out perfectly. For every step, from the
+  oracle's state at its start (a plan's effect on where the next step starts is left out), it tries the best single pulse made 0.5-1.2x as long (14 lengths,
+  still one opening) and 25 two-pulse plans: a first pulse of 0.2-0.8 of the single best one,
+  then, 0.1-1 s later, the pulse that settles exactly on the target, found by bisection on the
+  plant. It then picks the best plan for every step at once, with at most that many second
+  pulses (exactly: per count of second pulses, every choice that no other beats on both squared
+  errors is carried from step to step). A shorter pulse lowers the RMSE but settles short of the
+  target; one a little short can lower the SS error of a step whose second half is still
+  relaxing towards the target; and a second pulse is itself still relaxing in the step's second
+  half, so most splits raise the SS RMSE.
   - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa), the RMSE falls only to
-    {best6:.2f} kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}. Even letting the
-    SS RMSE rise, the search reaches {free6:.2f} kPa (SS {fss6:.2f}). And with no error at all on
-    the {extra6} steps where the oracle errs most, its single pulses on the other steps leave
-    {zero6:.2f} kPa, {zverdict6}. (The paper's Table II has inverse above hysteresis here too:
-    6.30 against 6.14 kPa.)
-  - **0.9 mm:** keeping the SS RMSE within its bound ({ssb9:.2f} kPa), {best9:.2f} kPa against
-    hysteresis' {hy9:.2f} ({n_hy9} openings), {verdict9}, but only with both second pulses
-    landing as exactly as bisection on the plant lands them (SS RMSE {bss9:.3f} against
-    {ssb9:.3f}). The split steps, with the first pulse as a fraction of the single one and the
-    wait before the second: {plan9}. Letting the SS RMSE rise, {free9:.2f} kPa (SS {fss9:.2f}).
-  - inverse-plus keeps one pulse per step. The splits tried in it did far worse than these
-    perfect plans: a top-up aimed by the table from where the first pulse will settle (even taken
-    exactly from the plant), 0.7-1.5 s after it, lands 0.4-2.7 kPa short: the pressure still stands
-    above that, and the pulse then does less than the table's pulse from that settled pressure.
-    Meeting the 0.9 mm goal takes top-ups that land within about 0.1 kPa from a wall still moving.
+    {best6:.2f} kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}. Letting the SS
+    RMSE rise as it may, the best is {free6:.2f} kPa (SS {fss6:.2f}), {fverdict6}. (The paper's
+    Table II has inverse above hysteresis here too: 6.30 against 6.14 kPa.)
+  - **0.9 mm:** keeping the SS RMSE within its bound ({ssb9:.3f} kPa), {best9:.2f} kPa against
+    hysteresis' {hy9:.2f} ({n_hy9} openings), {verdict9}, but only at the bound's edge (SS RMSE
+    {bss9:.3f}). The plan: {plan9}. Letting the SS RMSE rise, {free9:.2f} kPa (SS {fss9:.2f}).
+  - inverse-plus keeps one pulse per step. At 0.9 mm, {room9} The splits tried in inverse-plus
+    did worse: a top-up aimed by the table from where the first pulse will settle (even taken
+    exactly from the plant), 0.7-1.5 s after it, lands 0.4-2.7 kPa short. The pressure still
+    stands above that settled value, and the pulse then does less than the table's pulse from
+    there. And an online controller would have to know which {extra9} of the ten steps deserve the
+    spare openings (here the largest rises), and cut single pulses a few percent short for an SS
+    window that only the metric defines.
 - **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp
   moves the reference 4950 kPa in all (55 cycles of +-22.5 kPa), and any on-off controller
   zigzags around it. Counted as instant jumps, even openings sized optimally along the chirp (in

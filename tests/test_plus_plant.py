@@ -80,8 +80,8 @@ def fake_results(seeds=()):
     def fake(job):
         kind, o, sig, ctl = job[:4]
         plus = ctl == "inverse-plus"
-        if kind == "split":  # splitting changes nothing here
-            return {"single": [5.0] * 10, "steps": [[(0.0, 0.0)] * 25] * 10}
+        if kind == "plans":  # no other plan changes anything here
+            return {"single": [5.0] * 10, "steps": [[(0.0, 0.0, 0)] * 14 + [(0.0, 0.0, 1)] * 25] * 10}
         res = {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
         if kind == "main" and job[5] is None:
             t = [0.005 * k for k in range(int(signals.get(sig).duration_s / 0.005))]
@@ -105,8 +105,9 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     assert "| 0.9 mm dynamic: switches <= 2x hysteresis | 10.00 | 8.00 | no |" in text
     assert "(the ablation rows): 1.00 / 1.00 kPa" in text  # the ablation's figures reach the findings
     assert "1.00 kPa, against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
-    # the oracle's other 8 steps, 5 kPa^2 s each, over the 50 s signal
-    assert "0.89 kPa, less than hysteresis' error, so this bound does not settle it" in text
+    assert "the best is 1.00 kPa (SS 0.50), below hysteresis' error" in text
+    # SS RMSE 0.5 against a bound of 1 over the 25 s window: (1 - 0.25) 25 kPa^2 s over 2 x 2.5 s
+    assert "leaves 18.75 kPa^2 s of the SS bound's squared error: a second pulse that lands 1.94 kPa off" in text
 
 
 def test_plus_report_writes_its_plots_beside_it(tmp_path):
@@ -123,30 +124,39 @@ def test_plus_report_writes_its_plots_beside_it(tmp_path):
         == "\n".join(lines)
 
 
-def test_best_splits_picks_the_largest_gain_the_ss_bound_allows():
+def test_best_plans_picks_the_largest_gain_the_openings_and_the_ss_bound_allow():
     from types import SimpleNamespace
 
-    from sim.plus_report import best_splits, describe_splits
-    sig = SimpleNamespace(duration_s=2.0, steps=[(0.0, 1.0, 10.0), (1.0, 2.0, 5.0)], p0_kpa=5.0)
-    steps = [[(-4.0, 0.5), (-2.0, 0.0)], [(-1.0, -0.5), (1.0, 0.0)]]  # (change in SE, in SS SE)
-    rmse, ss = 5 ** 0.5, 1.0  # squared error 10 over 2 s; SS squared error 1 over its 1 s
-    def check(extra, bound, rmse_ss, chosen):
-        r = best_splits(steps, rmse, ss, sig, extra, bound)
-        assert r[:2] == pytest.approx(rmse_ss) and r[2] == chosen
+    from sim.plus_report import SINGLE_SCALES, best_plans, describe_plans, least_ss
+    sig = SimpleNamespace(duration_s=3.0, steps=[(0.0, 1.0, 10.0), (1.0, 2.0, 5.0), (2.0, 3.0, 8.0)], p0_kpa=5.0)
+    # (change in SE, in SS SE, openings added) of each step's plans
+    steps = [[(-4.0, 0.5, 1), (-2.0, 0.0, 1)], [(-1.0, -0.5, 1), (1.0, 0.0, 1)], [(-1.5, 0.25, 0), (-0.4, -0.25, 0)]]
+    rmse, ss = 5 ** 0.5, 1.0  # squared error 15 over 3 s; SS squared error 1.5 over its 1.5 s
+    def check(extra, bound, se_ss, chosen):
+        r = best_plans(steps, rmse, ss, sig, extra, bound)
+        assert r[:2] == pytest.approx(((se_ss[0] / 3) ** 0.5, (se_ss[1] / 1.5) ** 0.5)) and r[2] == chosen
 
-    check(1, 1.0, (4 ** 0.5, 1.0), [(0, 1)])
-    check(2, 1.0, (2.5 ** 0.5, 1.0), [(0, 0), (1, 0)])  # step 1's SS gain pays for step 0's larger split
-    check(1, None, (3 ** 0.5, 1.5 ** 0.5), [(0, 0)])
-    check(0, 1.0, (rmse, ss), [])
-    assert describe_splits([(0, 1), (1, 5)], sig) == "5->10 kPa at 0.2 / 0.25 s, 10->5 kPa at 0.35 / 0.1 s"
+    check(1, 1.0, (12.5, 1.25), [(1, 0), (2, 0)])  # step 1's second pulse gains SS for step 2's short one
+    check(2, 1.0, (9.6, 1.25), [(0, 0), (1, 0), (2, 1)])  # ... and with two, for step 0's split too
+    check(1, None, (9.5, 2.25), [(0, 0), (2, 0)])
+    check(0, 1.0, (14.6, 1.25), [(2, 1)])  # no second pulse: only a single pulse that keeps the bound
+    check(0, 1.1, (13.5, 1.75), [(2, 0)])
+    # the least SS error of the choices within an RMSE: squared error <= 12.5 takes C+E at best
+    assert least_ss(steps, rmse, ss, sig, 1, (12.5 / 3) ** 0.5) == pytest.approx((1.25 / 1.5) ** 0.5)
+    assert least_ss(steps, rmse, ss, sig, 1, (5 / 3) ** 0.5) is None
+    m = len(SINGLE_SCALES)
+    assert describe_plans([(0, m + 1), (1, m + 5), (2, 9)], sig) == \
+        "5->10 kPa in two, at 0.2 / 0.25 s; 10->5 kPa in two, at 0.35 / 0.1 s; 5->8 kPa at 0.98x"
 
 
 def test_a_two_pulse_plan_of_a_large_step_settles_on_the_target():
     from sim import oracle
     plant = Plant(0.9)
     plant.reset(5.0)
-    single, split = oracle.split_plans(plant, 41.0, 5.0, 5.0, (0.35,), (0.75,))
+    single, shorter, split = oracle.step_plans(plant, 41.0, 5.0, 5.0, (0.9,), (0.35,), (0.75,))
     assert single[1:3] == (0, 0) and split[0] == int(single[0] * 0.35) and split[1] == 750 and split[3]
+    assert shorter[:3] == (round(single[0] * 0.9), 0, 0) and shorter[4] < single[4]  # less overshoot ...
+    assert shorter[5] > 10 * single[5]  # ... and it settles short of the target
     sim = Plant(0.9)
     sim.reset(5.0)
     for k in range(split[0] + split[1] + split[2]):

@@ -16,7 +16,6 @@ import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from itertools import combinations, product
 from pathlib import Path
 
 import numpy as np
@@ -42,8 +41,7 @@ NO_ECONOMY = ALL & ~dict(OPTION_NAMES)["economy"]
 def _job(job):
     kind, o, sig, ctl, opts, args = job
     if kind == "plans":
-        singles, changes = plan_changes(o)
-        return job, {"single": singles, "steps": changes}
+        return job, {"steps": plan_changes(o)}
     # a drift runs on the nominal plant's table; a main run on another noise seed, on its own
     blob = calibrated_lut(o, None, args if kind == "main" else None)
     s = repeat(get(sig), 3) if kind == "drift" else sig
@@ -60,20 +58,19 @@ SPLIT_WAITS_S = (0.1, 0.25, 0.5, 0.75, 1.0)  # between the two
 
 
 def plan_changes(orifice):
-    """Per large-step step, from the oracle's own state at its start: the squared error (kPa^2 s)
-    of its single best pulse, and for each other plan of sim.oracle.step_plans (the scaled
-    single pulses, then the splits) the change in squared error and in SS squared error against
-    that pulse, and the openings it adds (0 or 1)."""
+    """Per large-step step, from the oracle's own state at its start, for each plan of
+    sim.oracle.step_plans but the single best pulse (the scaled single pulses, then the splits):
+    the change in squared error and in SS squared error (kPa^2 s) against that pulse, and the
+    openings it adds (0 or 1)."""
     sig = get("large-step")
     states = []
     oracle.run(make_plant(orifice, None, None), sig, DT_S, states)
-    singles, changes = [], []
+    changes = []
     for (a, b, ref), plant in zip(sig.steps, states):
         single, *plans = oracle.step_plans(plant, ref, plant.true_kpa, b - a, SINGLE_SCALES, SPLIT_FRACTIONS,
                                            SPLIT_WAITS_S, DT_S)
-        singles.append(single[4])
         changes.append([(p[4] - single[4], p[5] - single[5], 1 if p[2] else 0) for p in plans])
-    return singles, changes
+    return changes
 
 
 def _pareto(cands):

@@ -81,7 +81,7 @@ def fake_results(seeds=()):
         kind, o, sig, ctl = job[:4]
         plus = ctl == "inverse-plus"
         if kind == "plans":  # no other plan changes anything here
-            return {"single": [5.0] * 10, "steps": [[(0.0, 0.0, 0)] * 14 + [(0.0, 0.0, 1)] * 25] * 10}
+            return {"steps": [[(0.0, 0.0, 0)] * 14 + [(0.0, 0.0, 1)] * 25] * 10}
         res = {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
         if kind == "main" and job[5] is None:
             t = [0.005 * k for k in range(int(signals.get(sig).duration_s / 0.005))]

@@ -6,6 +6,7 @@ from shared.compat import const
 _SSC_I2C_MIN = const(1638)  # 10 % of 2**14: Honeywell SSC/HSC I2C output at 0 pressure
 _SSC_I2C_MAX = const(14745)  # 90 %
 _Q12 = const(12)
+_REF_DEADBAND = const(192)  # counts of 65535 (0.3 % of the range) an analog reference must move
 
 
 class Valve:
@@ -85,13 +86,26 @@ class SerialReference:
 
 
 class AnalogReference:
-    # A potentiometer or control voltage: 0..3.3 V (0..65535) maps onto 0..max_pa.
+    # A potentiometer or control voltage: 0..3.3 V (0..65535) maps onto 0..max_pa.  The median
+    # of the last three reads moves the reference only once it leaves a deadband around the last
+    # value: ADC noise on a pot that stands still would otherwise make a reference that moves
+    # every tick, which inverse-plus tracks within its band instead of holding its table's
+    # precision.  A turn of the pot still arrives as one step (one read late), not as a ramp.
     def __init__(self, adc, max_pa):
         self.adc = adc
         self.k_q12 = (max_pa << _Q12) // 65535
+        self.a = self.b = self.counts = adc.read_u16()  # the two reads before, and the reference's
 
     def read(self, now_us=0):
-        return (self.adc.read_u16() * self.k_q12) >> _Q12
+        a, b, c = self.a, self.b, self.adc.read_u16()
+        self.a = b
+        self.b = c
+        if a > b:
+            a, b = b, a
+        m = a if c < a else c if c < b else b  # the median of the three
+        if m - self.counts > _REF_DEADBAND or self.counts - m > _REF_DEADBAND:
+            self.counts = m
+        return (self.counts * self.k_q12) >> _Q12
 
 
 class Buttons:

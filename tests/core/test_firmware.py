@@ -185,11 +185,44 @@ def test_analog_reference_source():
     board, world, serial = boot(cfg, synthetic_blob(), World(noise=False))
     ask(board, world, serial, "CTRL 0 off")
     run_ms(board, world, 2)
-    # The fake ADC reports the tank's counts on every input; the reference follows that input.
+    # The fake ADC reports the tank's counts on every input; the reference follows that input,
+    # to within the deadband.
     ch = board.channels[0]
-    assert ch.ref_source == "analog" and ch.ref_pa == (world.counts() * ((60000 << 12) // 65535)) >> 12
+    k = (60000 << 12) // 65535
+    assert ch.ref_source == "analog" and abs(ch.ref_pa - ((world.counts() * k) >> 12)) <= (192 * k >> 12) + 1
     ok, code, _ = reply(ask(board, world, serial, "SET 0 1000"))
     assert not ok and code == "BADARG"
+
+
+def test_analog_reference_ignores_noise_on_a_pot_standing_still():
+    from firmware.hal import AnalogReference
+
+    class Adc:
+        def __init__(self):
+            self.level, self.rng, self.reads = 30000, Lcg(3), 0
+
+        def read_u16(self):
+            # +-60 counts of noise, and every 50th read a 150-count spike
+            self.reads += 1
+            spike = 150 if self.reads % 50 == 0 else 0
+            return self.level + self.rng.below(121) - 60 + (spike if self.rng.below(2) else -spike)
+
+    adc = Adc()
+    ref = AnalogReference(adc, 100000)
+    k = (100000 << 12) // 65535
+    first = ref.read()
+    assert abs(first - (30000 * k >> 12)) <= 200  # within 200 Pa of the pot
+
+    def moved():
+        n = 0
+        for _ in range(5000):
+            if ref.read() != first:
+                n += 1
+        return n
+
+    assert locked(moved) == 0  # five seconds of noise move it not a pascal, and read allocates nothing
+    adc.level = 31000  # the pot turned by 1.5 kPa: one step, a read later
+    assert ref.read() == first and abs(ref.read() - (31000 * k >> 12)) <= 200
 
 
 def test_sequence_reference_source():

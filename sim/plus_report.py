@@ -306,7 +306,6 @@ def report(out, seeds=()):
         ("bound", 2 * dyn[o]["hysteresis"]["switches"]),
         ("e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["rmse_kpa"]),
         ("n_e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["switches"]))}
-    figures["zig9"] = 4950 / (figures["bound9"] * 12 ** 0.5)
     large = get("large-step")
     for o, tag in ((0.6, "6"), (0.9, "9")):
         figures["opt" + tag] = jump_bound(figures["bound" + tag])
@@ -316,12 +315,11 @@ def report(out, seeds=()):
         plans = get_("plans", o, "large-step", "oracle", 0)["steps"]
         ss_bound = min(inv["ss_rmse_kpa"], h["ss_rmse_kpa"])
         pick = lambda bound: best_plans(plans, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra, bound)  # noqa: E731
-        within = pick(ss_bound) or (float("inf"), p["ss_rmse_kpa"], [])  # inf: even its own SS is over it
-        best, bss, chosen = within
+        best, bss, chosen = pick(ss_bound) or (float("inf"), p["ss_rmse_kpa"], [])  # inf: even its own SS is over it
         free, fss, _ = pick(None)
         edge = least_ss(plans, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra, h["rmse_kpa"])
         figures.update({k + tag: v for k, v in (
-            ("extra", extra), ("ssb", ss_bound), ("best", best), ("bss", bss), ("plan", describe_plans(chosen, large) if chosen else "none"),
+            ("extra", extra), ("ssb", ss_bound), ("best", best), ("bss", bss), ("plan", describe_plans(chosen, large)),
             ("free", free), ("fss", fss), ("hy", h["rmse_kpa"]), ("n_hy", h["switches"]),
             ("verdict", "so the goals conflict" if best > h["rmse_kpa"] else "so the goals need not conflict"),
             ("fverdict", "above hysteresis' error: no such plan meets the goal, whatever its SS error"

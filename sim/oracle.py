@@ -1,7 +1,5 @@
 """The physical limit for step signals: per step, the single pulse that settles exactly on the
-target, found by bisection on a copy of the plant (DESIGN: "Oracle").  step_plans weighs other
-ways to take a step (a longer or shorter pulse, or two), for the report that asks what they could
-buy."""
+target, found by bisection on a copy of the plant (DESIGN: "Oracle")."""
 
 import copy
 
@@ -65,46 +63,3 @@ def run(plant, signal, dt_s=1e-3, states=None):
         out["charge"].append(c)
         out["discharge"].append(d)
     return out
-
-
-def step_errors(plant, target_kpa, pulses, step_s, dt_s=1e-3):
-    """Squared error (kPa^2 s) over one step, and over its second half (the SS window), of a copy
-    of the plant driven by pulses [(start tick, ticks, charge), ...]."""
-    sim = copy.deepcopy(plant)
-    n = int(round(step_s / dt_s))
-    total = ss = 0.0
-    for k in range(n):
-        c = d = False
-        for start, ticks, charge in pulses:
-            if start <= k < start + ticks:
-                c, d = charge, not charge
-        e = (pressure(sim, sim.step(dt_s, c, d)) - target_kpa) ** 2 * dt_s
-        total += e
-        if 2 * k >= n:
-            ss += e
-    return total, ss
-
-
-def step_plans(plant, target_kpa, now_kpa, step_s, scales, fractions, waits_s, dt_s=1e-3):
-    """Ways to take one step, each yielded as (first ticks, wait ticks, second ticks, second
-    charges?, squared error, SS squared error): first the best single pulse (wait = second = 0);
-    then that pulse stretched by each of scales (still one opening); then two openings, the
-    first a fraction of the best single pulse and the second, after a wait, the pulse that then
-    settles on the target."""
-    charge, ticks = best_pulse(plant, target_kpa, now_kpa, dt_s)
-    for s in (1.0,) + tuple(scales):
-        t = max(1, int(round(ticks * s)))
-        yield (t, 0, 0, charge) + step_errors(plant, target_kpa, [(0, t, charge)], step_s, dt_s)
-    for f in fractions:
-        t1 = int(ticks * f)
-        sim = copy.deepcopy(plant)
-        for _ in range(t1):
-            sim.step(dt_s, charge, not charge)
-        for w_s in waits_s:
-            wait = int(round(w_s / dt_s))
-            at = copy.deepcopy(sim)
-            for _ in range(wait):
-                at.step(dt_s, False, False)
-            c2, t2 = best_pulse(at, target_kpa, now_kpa, dt_s)  # now_kpa: the same valve again
-            pulses = [(0, t1, charge), (t1 + wait, t2, c2)]
-            yield (t1, wait, t2, c2) + step_errors(plant, target_kpa, pulses, step_s, dt_s)

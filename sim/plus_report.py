@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from shared.inverse_plus import ALL, OPTION_NAMES
-from sim import oracle
-from sim.evaluate import DT_S, calibrated_lut, evaluate
+from sim.evaluate import calibrated_lut, evaluate
 from sim.loop import thinned
 from sim.plugin import die, make_plant
 from sim.signals import get, repeat
+from sim.step_search import best_plans, describe_plans, least_ss, plan_changes, spans
 
 ORIFICES = (0.6, 0.9)
 SIGNALS = ("large-step", "small-step", "dynamic")
@@ -50,96 +50,6 @@ def _job(job):
     if kind == "main" and args is None:
         res["run"] = thinned(run)  # for the plots
     return job, res
-
-
-SINGLE_SCALES = (0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.94, 0.96, 0.98, 1.02, 1.04, 1.1, 1.2)  # of the best
-SPLIT_FRACTIONS = (0.2, 0.35, 0.5, 0.65, 0.8)  # of the single pulse, for the first of two
-SPLIT_WAITS_S = (0.1, 0.25, 0.5, 0.75, 1.0)  # between the two
-
-
-def plan_changes(orifice):
-    """Per large-step step, from the oracle's own state at its start, for each plan of
-    sim.oracle.step_plans but the single best pulse (the scaled single pulses, then the splits):
-    the change in squared error and in SS squared error (kPa^2 s) against that pulse, and the
-    openings it adds (0 or 1)."""
-    sig = get("large-step")
-    states = []
-    oracle.run(make_plant(orifice, None, None), sig, DT_S, states)
-    changes = []
-    for (a, b, ref), plant in zip(sig.steps, states):
-        single, *plans = oracle.step_plans(plant, ref, plant.true_kpa, b - a, SINGLE_SCALES, SPLIT_FRACTIONS,
-                                           SPLIT_WAITS_S, DT_S)
-        changes.append([(p[4] - single[4], p[5] - single[5], 1 if p[2] else 0) for p in plans])
-    return changes
-
-
-def _pareto(cands):
-    # Those (change in squared error, in SS squared error, ...) that no other beats on both.
-    out = []
-    for c in sorted(cands, key=lambda c: (c[1], c[0])):
-        if not out or c[0] < out[-1][0]:
-            out.append(c)
-    return out
-
-
-def _choices(steps, extra):
-    """Every choice of plans worth weighing, as (change in squared error, in SS squared error,
-    [(step index, plan index), ...]): per count of added openings, only the choices that no other
-    beats on both are carried from step to step, so the best under any SS bound is among them."""
-    fronts = {0: [(0.0, 0.0, ())]}  # openings added -> choices
-    for i, options in enumerate(steps):
-        grown = {}
-        for used, front in fronts.items():
-            for d, e, chosen in front:
-                grown.setdefault(used, []).append((d, e, chosen))
-                for k, (dd, de, n) in enumerate(options):
-                    if used + n <= extra:
-                        grown.setdefault(used + n, []).append((d + dd, e + de, chosen + ((i, k),)))
-        fronts = {used: _pareto(c) for used, c in grown.items()}
-    return [c for f in fronts.values() for c in f]
-
-
-def _spans(signal):
-    # the signal's length and its SS window's (each step's second half), s
-    return signal.duration_s, sum(b - a for a, b, _ in signal.steps) / 2
-
-
-def best_plans(steps, rmse, ss_rmse, signal, extra, ss_bound=None):
-    """(RMSE, SS RMSE, [(step index, plan index), ...]) of a run if each step took the plan of
-    `steps` (plan_changes) chosen for it, or its single best pulse: the choice that lowers the
-    RMSE most while the plans add at most `extra` openings and the SS RMSE stays within ss_bound
-    (None: whatever it becomes); None if no choice keeps it."""
-    span, ss_span = _spans(signal)
-    sse, ss = rmse ** 2 * span, ss_rmse ** 2 * ss_span
-    room = float("inf") if ss_bound is None else ss_bound ** 2 * ss_span - ss + 1e-9
-    fits = [c for c in _choices(steps, extra) if c[1] <= room]
-    if not fits:
-        return None
-    d, e, chosen = min(fits, key=lambda c: c[0])
-    return ((sse + d) / span) ** 0.5, ((ss + e) / ss_span) ** 0.5, list(chosen)
-
-
-def least_ss(steps, rmse, ss_rmse, signal, extra, rmse_bound):
-    """The least SS RMSE of a choice as best_plans weighs them whose RMSE is within rmse_bound,
-    or None if there is none."""
-    span, ss_span = _spans(signal)
-    sse, ss = rmse ** 2 * span, ss_rmse ** 2 * ss_span
-    fits = [c[1] for c in _choices(steps, extra) if c[0] <= rmse_bound ** 2 * span - sse + 1e-9]
-    return ((ss + min(fits)) / ss_span) ** 0.5 if fits else None
-
-
-def describe_plans(chosen, signal):
-    """'5->41 kPa in two, at 0.35 / 0.75 s; 50->5 kPa at 0.98x; ...': the steps best_plans
-    chose, each with its single pulse's scale, or its first pulse as a fraction of the single
-    one and the wait before the second."""
-    n, m = len(SPLIT_WAITS_S), len(SINGLE_SCALES)
-    out = []
-    for i, k in chosen:
-        before = signal.steps[i - 1][2] if i else signal.p0_kpa
-        what = (f"at {SINGLE_SCALES[k]:g}x" if k < m else
-                f"in two, at {SPLIT_FRACTIONS[(k - m) // n]:g} / {SPLIT_WAITS_S[(k - m) % n]:g} s")
-        out.append(f"{before:g}->{signal.steps[i][2]:g} kPa {what}")
-    return "; ".join(out) or "no step"
 
 
 def controllers(signal):
@@ -327,7 +237,7 @@ def report(out, seeds=()):
         if edge is not None and edge <= ss_bound:
             # how far a second pulse may miss: the squared error the SS bound leaves that plan, shared
             # out over its second pulses' second halves
-            room = (ss_bound ** 2 - edge ** 2) * _spans(large)[1]
+            room = (ss_bound ** 2 - edge ** 2) * spans(large)[1]
             half_step = (large.steps[0][1] - large.steps[0][0]) / 2
             figures["room" + tag] = (f"of the plans below hysteresis' RMSE, the one with the least SS error leaves "
                                      f"{room:.2f} kPa^2 s of the SS bound's squared error: a second pulse that "

@@ -127,7 +127,7 @@ def test_plus_report_writes_its_plots_beside_it(tmp_path):
 def test_best_plans_picks_the_largest_gain_the_openings_and_the_ss_bound_allow():
     from types import SimpleNamespace
 
-    from sim.plus_report import SINGLE_SCALES, best_plans, describe_plans, least_ss
+    from sim.step_search import SINGLE_SCALES, best_plans, describe_plans, least_ss
     sig = SimpleNamespace(duration_s=3.0, steps=[(0.0, 1.0, 10.0), (1.0, 2.0, 5.0), (2.0, 3.0, 8.0)], p0_kpa=5.0)
     # (change in SE, in SS SE, openings added) of each step's plans
     steps = [[(-4.0, 0.5, 1), (-2.0, 0.0, 1)], [(-1.0, -0.5, 1), (1.0, 0.0, 1)], [(-1.5, 0.25, 0), (-0.4, -0.25, 0)]]
@@ -150,10 +150,10 @@ def test_best_plans_picks_the_largest_gain_the_openings_and_the_ss_bound_allow()
 
 
 def test_a_two_pulse_plan_of_a_large_step_settles_on_the_target():
-    from sim import oracle
+    from sim import oracle, step_search
     plant = Plant(0.9)
     plant.reset(5.0)
-    single, shorter, split = oracle.step_plans(plant, 41.0, 5.0, 5.0, (0.9,), (0.35,), (0.75,))
+    single, shorter, split = step_search.step_plans(plant, 41.0, 5.0, 5.0, (0.9,), (0.35,), (0.75,))
     assert single[1:3] == (0, 0) and split[0] == int(single[0] * 0.35) and split[1] == 750 and split[3]
     assert shorter[:3] == (round(single[0] * 0.9), 0, 0) and shorter[4] < single[4]  # less overshoot ...
     assert shorter[5] > 10 * single[5]  # ... and it settles short of the target

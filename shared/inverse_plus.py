@@ -18,8 +18,9 @@
 #   ADAPT     every undisturbed pulse updates the table in RAM (shared/adapt.py) with its
 #             settled change: measured once it settles, or, since a wall relaxes for seconds
 #             and the next step often comes first, extrapolated 1 s after the pulse from three
-#             block means (Aitken's delta-squared: exact for one exponential decay); not
-#             from changes within twice the dead zone (those are the valve's opening).
+#             block means (Aitken's delta-squared: exact for one exponential decay), and
+#             counted from where the last pulse's relaxation ends when this one fires before
+#             it has; not from changes within twice the dead zone (the valve's opening).
 #   SUPPLY    charge on-times scaled by the flow at the calibration supply over the flow at
 #             the present one (shared/supply.py); set supply_pa before update(), 0 = unknown.
 #   ECONOMY   reference moves below JUMP_PA per tick are not steps (a chirp does not fire
@@ -236,10 +237,10 @@ class InversePlus:
             self._conclude(now_us, False)  # the last pulse's observation, before this one's
         self.on_units = on_us // lut.unit_us
         # Clean: fired once the last relaxation's end is known (as a calibration pulse fires once
-        # the last one settled), or from a calm rest; its change counts from the reading, as the
-        # table's do.
+        # the last one settled), or from a calm rest.  Its change counts from that end (the
+        # pressure will settle there plus what this pulse adds), or at rest from the reading.
         self.clean = not self.timer.state and (self.settled_ok or (self.phase == _REST and self.calm))
-        self.p0_pa = self.mean_pa
+        self.p0_pa = self.settled_pa if self.settled_ok else self.mean_pa
         self.settled_ok = False
         self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
         self.pulse_valve = valve

@@ -29,23 +29,24 @@ class Plant:
 
 
 class RelaxingPlant(Plant):
-    # A third of what a pulse adds relaxes away afterwards, exponentially (tau 0.5 s), as a
-    # wall that stretches after the gas has come in.
-    def __init__(self, p_pa, strength_pct=100):
+    # A third of what a pulse adds relaxes away afterwards, exponentially (tau_ms), as a wall
+    # that stretches after the gas has come in.
+    def __init__(self, p_pa, strength_pct=100, tau_ms=500):
         Plant.__init__(self, p_pa, strength_pct)
+        self.tau_ms = tau_ms
+        self.end = p_pa  # where the pressure settles
         self.excess = 0  # the part still to relax, Pa x 1000
 
     def step(self, out):
         if out == CHARGE or out == DISCHARGE:
             d = self.rate * 3 // 2 if out == CHARGE else -(self.rate * 3 // 2)
-            self.p += d
-            self.excess += d * 1000 // 3
-        gone = self.excess // 500
-        self.excess -= gone
-        self.p -= gone // 1000
+            self.end += d - d // 3
+            self.excess += (d // 3) * 1000
+        self.excess -= self.excess // self.tau_ms
+        self.p = self.end + self.excess // 1000
 
     def settled(self):
-        return self.p - self.excess // 1000
+        return self.end
 
 
 def run(ctl, plant, ref_of, ticks, start=0):
@@ -109,12 +110,36 @@ def test_a_relaxation_is_extrapolated_to_its_end_after_a_second():
 
 
 def test_adaptation_learns_from_pulses_that_never_settle_before_the_next_step():
-    ctl = plus(ALL & ~TRACK)
+    ctl = plus(ADAPT)
     plant = RelaxingPlant(20000, 70)
     refs = (20000, 28000, 20000, 30000, 24000, 32000)
-    run(ctl, plant, lambda k: refs[(k // 2000) % 6], 18000)  # a step every 2 s: none settles
+    run(ctl, plant, lambda k: refs[(k // 1500) % 6], 13500)  # a step every 1.5 s: none settles
     assert ctl.adapter.updates >= 4
     assert ctl.lut.on_time_us(20000, 6000) > Lut(synthetic_blob()).on_time_us(20000, 6000)
+
+
+def test_a_pulse_fired_while_the_last_one_relaxes_counts_its_change_from_that_relaxations_end():
+    # The next step comes 1.2 s after a pulse, its relaxation known but still under way: the
+    # pressure will end where that relaxation ends plus what the new pulse adds, so the change
+    # the table learns counts from there, not from the reading (still 0.9 kPa higher here).
+    ctl = plus(ADAPT)
+    plant = RelaxingPlant(20000, 100, 1000)
+    seen = []
+    observe = ctl.adapter.observe
+
+    def spy(valve, p0_pa, on_units, dp_pa):
+        seen.append((p0_pa, dp_pa, plant.settled()))  # before any later pulse has begun
+        return observe(valve, p0_pa, on_units, dp_pa)
+
+    ctl.adapter.observe = spy
+    run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 1200)
+    assert ctl.settled_ok and abs(ctl.settled_pa - plant.settled()) < 100
+    end = plant.settled()
+    assert plant.p - end > 800
+    run(ctl, plant, lambda k: 32000, 3000, 1200 * TICK)
+    p0, dp, final = seen[0]  # the second pulse's (the first fired from an unsteady rest)
+    assert abs(p0 - end) < 100, (p0, end)
+    assert abs(dp - (final - end)) < 150, (dp, final - end)
 
 
 def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():

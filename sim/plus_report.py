@@ -33,6 +33,7 @@ DRIFTS = (("nominal", None), ("supply 70 kPa", {"supply_kpa": 70}), ("30 % stiff
           ("orifice clogged 25 %", {"orifice_area_scale": 0.75}))
 
 
+NO_RESIDUAL = ALL & ~dict(OPTION_NAMES)["residual"]
 NO_ADAPT = ALL & ~dict(OPTION_NAMES)["adapt"]
 NO_SUPPLY = ALL & ~dict(OPTION_NAMES)["supply"]
 NO_ECONOMY = ALL & ~dict(OPTION_NAMES)["economy"]
@@ -70,7 +71,7 @@ def all_jobs(seeds=()):
             for name, bit in OPTION_NAMES:
                 jobs.append(("ablate", o, s, "inverse-plus", ALL & ~bit, None))
         for _, args in DRIFTS:
-            for opts in (ALL, NO_ADAPT, NO_SUPPLY):
+            for opts in (ALL, NO_RESIDUAL, NO_ADAPT, NO_SUPPLY):
                 jobs.append(("drift", o, "small-step", "inverse-plus", opts, args))
     return jobs
 
@@ -187,13 +188,13 @@ def report(out, seeds=()):
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("")
         lines += [f"### Drift at {o} mm (table from the nominal plant; small-step x3, SS RMSE after 20 pulses)", "",
-                  "| plant | all on: SS RMSE | adaptation off | supply compensation off | all on / nominal |",
-                  "|---|---|---|---|---|"]
+                  "| plant | all on: SS RMSE | residual off | adaptation off | supply compensation off | all on / nominal |",
+                  "|---|---|---|---|---|---|"]
         nominal = get_("drift", o, "small-step", "inverse-plus", ALL, None)["ss_rmse_kpa"]
         for label, args in DRIFTS:
-            on, off, nos = (get_("drift", o, "small-step", "inverse-plus", x, args)["ss_rmse_kpa"]
-                            for x in (ALL, NO_ADAPT, NO_SUPPLY))
-            lines.append(f"| {label} | {on:.2f} | {off:.2f} | {nos:.2f} | {on / nominal:.2f} |")
+            on, nor, off, nos = (get_("drift", o, "small-step", "inverse-plus", x, args)["ss_rmse_kpa"]
+                                 for x in (ALL, NO_RESIDUAL, NO_ADAPT, NO_SUPPLY))
+            lines.append(f"| {label} | {on:.2f} | {nor:.2f} | {off:.2f} | {nos:.2f} | {on / nominal:.2f} |")
             if args:
                 checks.append((f"{o} mm {label}: SS within 10 % of nominal (or < 1 kPa)", on, max(1.1 * nominal, 1.0)))
         lines.append("")
@@ -216,6 +217,10 @@ def report(out, seeds=()):
         ("bound", 2 * dyn[o]["hysteresis"]["switches"]),
         ("e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["rmse_kpa"]),
         ("n_e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["switches"]))}
+    for o, tag in ((0.6, "6"), (0.9, "9")):
+        for k, args in (("nom", None), ("wall", {"wall_stiffness_scale": 1.3})):
+            for suffix, opts in (("", ALL), ("_off", NO_RESIDUAL)):
+                figures[f"r_{k}{suffix}{tag}"] = get_("drift", o, "small-step", "inverse-plus", opts, args)["ss_rmse_kpa"]
     large = get("large-step")
     for o, tag in ((0.6, "6"), (0.9, "9")):
         figures["opt" + tag] = jump_bound(figures["bound" + tag])
@@ -336,11 +341,19 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   0.4, 1.0, 0.1 kPa with it); in the small-step drift runs it is worth little either way (its
   column), since there the SS RMSE is set by the steps below the dead zone and by relaxation.
 - **Residual correction** looks once per pulse, as soon as its end is known (extrapolated or
-  settled), and aims from that end rather than from the reading still on its way; on these runs
-  the remaining errors are then inside the table's resolution, where it correctly does nothing.
-  At rest it still follows a reference that creeps too slowly to be a step and tops up a leak
-  (tests/core/test_plus.py); looking again and again instead chased the relaxation's tail with
-  pulses whose own relaxation outlasted the step.
+  settled), and aims from that end rather than from the reading still on its way. On the
+  signals above the remaining errors are then inside the table's resolution, where it correctly
+  does nothing (its ablation rows equal the all-on rows). Played 3 times, the small steps
+  drop from 55 to 10 kPa twice. At 0.6 mm that discharge is still open when the step to 12 kPa
+  comes 2 s later, and the charge fired then, into a wall still rebounding, lands 6 kPa high;
+  residual correction takes that back, and its own discharge, into the same rebound, lands
+  2 kPa short. The drift tables' column shows the balance: with it, SS RMSE {r_wall6:.2f}
+  against {r_wall_off6:.2f} kPa without on the stiffer wall at 0.6 mm ({r_wall9:.2f} against
+  {r_wall_off9:.2f} at 0.9 mm), and {r_nom6:.2f} against {r_nom_off6:.2f} on the nominal plant
+  ({r_nom9:.2f} against {r_nom_off9:.2f}). At rest it still follows a reference that
+  creeps too slowly to be a step and tops up a leak (tests/core/test_plus.py); looking again
+  and again instead chased the relaxation's tail with pulses whose own relaxation outlasted the
+  step.
 """
 
 

@@ -218,7 +218,7 @@ def report(out, seeds=()):
         ("e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["rmse_kpa"]),
         ("n_e", get_("ablate", o, "dynamic", "inverse-plus", NO_ECONOMY)["switches"]))}
     for o, tag in ((0.6, "6"), (0.9, "9")):
-        for k, args in (("nom", None), ("wall", {"wall_stiffness_scale": 1.3})):
+        for k, args in (("nom", None), ("wall", dict(DRIFTS)["30 % stiffer wall"])):
             for suffix, opts in (("", ALL), ("_off", NO_RESIDUAL)):
                 figures[f"r_{k}{suffix}{tag}"] = get_("drift", o, "small-step", "inverse-plus", opts, args)["ss_rmse_kpa"]
     large = get("large-step")

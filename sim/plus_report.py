@@ -5,10 +5,11 @@
 Per orifice (0.6, 0.9 mm): every signal with hysteresis, inverse, inverse-plus and (steps) the
 oracle; inverse-plus with each refinement switched off in turn; and the drift cases, calibrated
 on the nominal plant and run on a drifted one without recalibrating (small-step played 3 times,
-SS RMSE after the first 20 pulses), with adaptation on and off.  The goals checked are the
-issue's; a miss is reported as a miss.  --seeds checks the signal goals again on plants with
-other noise seeds, each calibrated afresh (make bench does, for seeds 2 and 3).  Beside the
-report, plus-0.6.png and plus-0.9.png show the nominal runs.
+SS RMSE after the first 20 pulses), all on and with residual correction, adaptation and supply
+compensation each off.  The goals checked are the issue's; a miss is reported as a miss.
+--seeds checks the signal goals again on plants with other noise seeds, each calibrated afresh
+(make bench does, for seeds 2 and 3).  Beside the report, plus-0.6.png and plus-0.9.png show the
+nominal runs.
 """
 
 import argparse

@@ -4,8 +4,10 @@
 #             pressure took to stop moving), not the calibration's fixed wait, or only until
 #             the relaxation's end can be extrapolated (1 s), then correct once more if the
 #             error exceeds the table's resolution at that pressure, aiming from where the
-#             last pulse's relaxation ends, not from the reading still on its way.  At rest it
-#             follows a creeping reference and tops up a leak (twice the resolution).
+#             last pulse's relaxation ends, not from the reading still on its way.  A step
+#             smaller than twice the resolution that comes before that end is known waits for
+#             this look.  At rest it follows a creeping reference and tops up a leak (twice the
+#             resolution).
 #   TRACK     on a moving reference (slope from the reference itself), every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference
 #             will be when the valve has opened (open_lag_us ahead), and close it once the
@@ -363,6 +365,14 @@ class InversePlus:
             self.primed = True
             self.ref_then = ref_pa
         self.last_ref = ref_pa
+        if (step and self.opts & RESIDUAL and self.phase == _RELAX and not self.settled_ok
+                and not self.timer.state and not self._far(p_pa, d)):
+            # A small step while the last pulse still relaxes to an end not yet known: the
+            # reading would aim it from the wrong place; the residual look, due once that end
+            # is known, aims from the end.
+            self.residual_due = True
+            self.ref_then = ref_pa  # a jump, not a slope
+            step = False
         if step:
             self.tracking = False
             self.slope = 0

@@ -142,6 +142,29 @@ def test_a_pulse_fired_while_the_last_one_relaxes_counts_its_change_from_that_re
     assert abs(dp - (final - end)) < 150, (dp, final - end)
 
 
+def test_a_small_step_while_the_last_pulse_relaxes_waits_for_its_end():
+    # 0.6 s after a charge the reading is still far above where it will settle; the reference
+    # then moves up 0.5 kPa.  Aimed from the reading, that step discharged, and the see-saw
+    # went on (5 pulses, settling 1.7 kPa high).  Deferred to the residual look, aimed from the
+    # relaxation's end, it needs nothing more.
+    ctl = plus(ALL & ~TRACK)
+    plant = RelaxingPlant(20000, 100, 1000)
+    run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 600)
+
+    def rest():  # the step and what follows, allocating nothing
+        now = 600 * TICK
+        discharged = 0
+        for _ in range(4400):
+            out = ctl.update(now, plant.p, 26500)
+            plant.step(out)
+            discharged += out == DISCHARGE
+            now = ticks_add(now, TICK)
+        return discharged
+
+    assert locked(rest) == 0 and ctl.pulses == 1
+    assert abs(plant.settled() - 26500) < ctl.lut.resolution_pa(26500, 1)
+
+
 def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():
     # A reference too slow to be a step or a ramp is still followed; a pressure that leaks
     # away under a constant reference is topped up once the error is twice the resolution.

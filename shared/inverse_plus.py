@@ -6,8 +6,10 @@
 #             error exceeds the table's resolution at that pressure, aiming from where the
 #             last pulse's relaxation ends, not from the reading still on its way.  A step
 #             smaller than twice the resolution that comes before that end is known waits for
-#             this look.  At rest it follows a creeping reference and tops up a leak (twice the
-#             resolution).
+#             this look.  A charge whose pressure, run on until the valve has closed, would
+#             pass the safety ceiling less 1/32 closes there, and the look tops up from where
+#             it settles.  At rest it follows a creeping reference and tops up a leak (twice
+#             the resolution).
 #   TRACK     on a moving reference (slope from the reference itself), every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference
 #             will be when the valve has opened (open_lag_us ahead), and close it once the
@@ -105,6 +107,7 @@ class InversePlus:
                 z += lut.resolution_pa(p, 1)
             band_pa = z // 7 * (_BAND_ECONOMY_32 if opts & ECONOMY else _BAND_FINE_32) // 32
         self.half_band = band_pa // 2
+        self.ceiling_pa = safety.max_pa - (safety.max_pa >> 5)  # RESIDUAL closes a charge short of it
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
         # adaptation writes into the table: only a LUT read from a bytearray can take it
         self.adapter = Adapter(lut, adapt_step) if opts & ADAPT and isinstance(lut.data, bytearray) else None
@@ -355,6 +358,13 @@ class InversePlus:
             self.rate = (p_pa - self.rate_p) * 1000 // (ticks_diff(now_us, self.rate_at) // 1000)
             self.rate_p = p_pa
             self.rate_at = now_us
+        if (self.opts & RESIDUAL and self.timer.state == PULSE and self.timer.valve == CHARGE
+                and p_pa + self.rate * self.close_lag_ms // 1000 >= self.ceiling_pa):
+            # The pulse would carry the pressure over the safety ceiling before the wall has
+            # taken the air in: close it here; the residual look tops up from where it settles.
+            self.clean = False
+            self.timer.abort()
+            self._closed(now_us)
         d = ref_pa - self.last_ref
         if self.opts & (ECONOMY | TRACK):
             step = d >= JUMP_PA or d <= -JUMP_PA

@@ -1,11 +1,14 @@
 # inverse-plus and its parts (adaptation, supply compensation), on every interpreter.
 
+import array
+
 from shared.adapt import NONMONO, OUTSIDE, Adapter
 from shared.blob import reseal
 from shared.compat import ticks_add
 from shared.controllers import config, make
 from shared.inverse_plus import ADAPT, ALL, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
 from shared.lut import Lut
+from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
 from shared.valves import CHARGE, DISCHARGE
 from tests.core.fixtures import DE, E0, NE, locked, synthetic_blob, synthetic_cells, synthetic_dz
@@ -163,6 +166,36 @@ def test_a_small_step_while_the_last_pulse_relaxes_waits_for_its_end():
 
     assert locked(rest) == 0 and ctl.pulses == 1
     assert abs(plant.settled() - 26500) < ctl.lut.resolution_pa(26500, 1)
+
+
+def test_residual_closes_a_charge_short_of_the_ceiling_and_tops_up_from_there():
+    # A step to just under the safety ceiling (30 kPa here): the one pulse's transient would
+    # run over it (the safety layer would vent; a board latches an 'over' fault).  RESIDUAL
+    # closes the charge short of the ceiling and tops up once the wall has taken the air in.
+    def step_to_29_kpa(opts):
+        ctl = plus(opts, max_pa=30000)
+        plant = RelaxingPlant(20000, 100, 1000)
+        seen = array.array("i", [0, 0])  # peak, ticks vented
+
+        def loop():  # allocating nothing
+            now = 0
+            for k in range(8000):
+                out = ctl.update(now, plant.p, 20000 if k < 10 else 29000)
+                plant.step(out)
+                if plant.p > seen[0]:
+                    seen[0] = plant.p
+                if ctl.safety.state == OVER:
+                    seen[1] += 1
+                now = ticks_add(now, TICK)
+
+        locked(loop)
+        return ctl, plant, seen[0], seen[1]
+
+    ctl, plant, peak, vented = step_to_29_kpa(ALL & ~TRACK)
+    assert peak < 30000 and vented == 0 and ctl.pulses >= 2
+    assert abs(plant.settled() - 29000) < ctl.lut.resolution_pa(29000, 1)
+    _, _, peak, vented = step_to_29_kpa(ALL & ~TRACK & ~RESIDUAL)
+    assert peak > 30000 and vented > 0  # without it, the safety layer has to vent
 
 
 def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():

@@ -270,6 +270,14 @@ class InversePlus:
                 return (on_us >> 3) * s >> 5
         return on_us
 
+    def _close_now(self, now_us):
+        self.timer.abort()
+        self._closed(now_us)
+
+    def _at_close(self, p_pa):
+        # The pressure, run on at its present rate until a valve closed now has closed.
+        return p_pa + self.rate * self.close_lag_ms // 1000
+
     def _closed(self, now_us):
         # A pulse just closed: watch its relaxation from here.
         self.phase = _RELAX
@@ -288,9 +296,8 @@ class InversePlus:
         half = self.half_band
         if self.timer.state == PULSE:
             v = self.timer.valve
-            lag = self.close_lag_ms
-            run = p_pa + self.rate * lag // 1000
-            fut = ref_pa + self.slope * lag // 1000
+            run = self._at_close(p_pa)
+            fut = ref_pa + self.slope * self.close_lag_ms // 1000
             # Half a band past the reference then, but no further than a quarter band past the
             # extreme of a turn ahead: past it the reference comes back, and the pressure would
             # sit on one side of it all the while.
@@ -305,8 +312,7 @@ class InversePlus:
                     goal = self.ext_pa - (half >> 1)
                 close = run <= goal
             if close:
-                self.timer.abort()
-                self._closed(now_us)
+                self._close_now(now_us)
             else:
                 self.timer.start(now_us, v, 2 * self.period_us, 0)  # on until the band says close
             return
@@ -359,12 +365,11 @@ class InversePlus:
             self.rate_p = p_pa
             self.rate_at = now_us
         if (self.opts & RESIDUAL and self.timer.state == PULSE and self.timer.valve == CHARGE
-                and p_pa + self.rate * self.close_lag_ms // 1000 >= self.ceiling_pa):
+                and self._at_close(p_pa) >= self.ceiling_pa):
             # The pulse would carry the pressure over the safety ceiling before the wall has
             # taken the air in: close it here; the residual look tops up from where it settles.
             self.clean = False
-            self.timer.abort()
-            self._closed(now_us)
+            self._close_now(now_us)
         d = ref_pa - self.last_ref
         if self.opts & (ECONOMY | TRACK):
             step = d >= JUMP_PA or d <= -JUMP_PA
@@ -399,8 +404,7 @@ class InversePlus:
             # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
             relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
             if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or relaxing):
-                self.timer.abort()
-                self._closed(now_us)
+                self._close_now(now_us)
             return self.safety.limit(now_us, p_pa, self.timer.valve)
         decide = ticks_diff(now_us, self.next_decision) >= 0
         if decide:

@@ -26,12 +26,13 @@ from sim.evaluate import calibrated_lut, evaluate
 from sim.loop import thinned
 from sim.plugin import die, make_plant
 from sim.signals import get, repeat
-from sim.step_search import best_plans, describe_plans, least_ss, plan_changes, spans
+from sim.step_search import best_plans, describe_plans, least_rmse, least_ss, plan_changes, spans
 
 ORIFICES = (0.6, 0.9)
 SIGNALS = ("large-step", "small-step", "dynamic")
 DRIFTS = (("nominal", None), ("supply 70 kPa", {"supply_kpa": 70}), ("30 % stiffer wall", {"wall_stiffness_scale": 1.3}),
           ("orifice clogged 25 %", {"orifice_area_scale": 0.75}))
+ANY_EXTRA = 6  # openings beyond the oracle's on large-step that the search of any plan goes up to
 
 
 NO_RESIDUAL = ALL & ~dict(OPTION_NAMES)["residual"]
@@ -44,6 +45,8 @@ def _job(job):
     kind, o, sig, ctl, opts, args = job
     if kind == "plans":
         return job, {"steps": plan_changes(o)}
+    if kind == "any":
+        return job, {"least": least_rmse(o, ANY_EXTRA)}
     # a drift runs on the nominal plant's table; a main run on another noise seed, on its own
     blob = calibrated_lut(o, None, args if kind == "main" else None)
     s = repeat(get(sig), 3) if kind == "drift" else sig
@@ -64,7 +67,7 @@ def seed_args(seeds):
 
 
 def all_jobs(seeds=()):
-    jobs = [("plans", o, "large-step", "oracle", 0, None) for o in ORIFICES]  # the longest first
+    jobs = [(k, o, "large-step", "oracle", 0, None) for k in ("any", "plans") for o in ORIFICES]  # the longest first
     for o in ORIFICES:
         for s in SIGNALS:
             for args in seed_args(seeds):
@@ -96,8 +99,8 @@ def run_all(progress, seeds=()):
         list(ex.map(_calibrate, plants))  # each table once, before the jobs need it
         for k, (job, res) in enumerate(ex.map(_job, jobs), 1):
             out[key(job)] = res
-            what = ("other plans of every step" if job[0] == "plans" else
-                    f"RMSE {res['rmse_kpa']:.2f}, SS {res['ss_rmse_kpa']:.2f}, {res['switches']} switches")
+            what = {"plans": "other plans of every step", "any": "the least RMSE of any plan, by openings"}.get(
+                job[0]) or f"RMSE {res['rmse_kpa']:.2f}, SS {res['ss_rmse_kpa']:.2f}, {res['switches']} switches"
             progress(f"[{k}/{len(jobs)}] {job[0]} {job[1]} mm {job[2]} {job[3]} opts={job[4]} -> {what} "
                      f"({time.time() - t0:.0f} s)")
     return out
@@ -211,6 +214,17 @@ def report(out, seeds=()):
             for row in zip(*(signal_goals(get_, o, a) for a in seed_args(seeds))):
                 cells = [f"{'holds' if holds(v, b) else 'misses'}: {v:.2f} / {b:.2f}" for _, v, b in row]
                 lines.append(f"| {row[0][0]} | " + " | ".join(cells) + " |")
+    least = {o: get_("any", o, "large-step", "oracle", 0)["least"] for o in ORIFICES}
+    n_orc = {o: get_("main", o, "large-step", "oracle")["switches"] for o in ORIFICES}
+    lines += ["", "## Large steps: the least RMSE of any plan, by openings", "",
+              "`python -m sim.step_search --orifice D`: up to three openings a step, every pulse's length and the waits "
+              "found by coordinate descent on the plant, the SS error left aside (the findings below say how). "
+              "Hysteresis, for comparison: " + "; ".join(
+                  f"{get_('main', o, 'large-step', 'hysteresis')['rmse_kpa']:.2f} kPa with "
+                  f"{get_('main', o, 'large-step', 'hysteresis')['switches']} openings at {o} mm" for o in ORIFICES) + ".", "",
+              "| openings | " + " | ".join(f"{o} mm" for o in ORIFICES) + " |", "|---|" + "---|" * len(ORIFICES)]
+    for k in range(ANY_EXTRA + 1):
+        lines.append(f"| oracle's + {k} | " + " | ".join(f"{n_orc[o] + k}: {least[o][k]:.2f}" for o in ORIFICES) + " |")
     dyn = {o: {c: get_("main", o, "dynamic", c) for c in ("hysteresis", "inverse", "inverse-plus")} for o in ORIFICES}
     figures = {f"{k}{tag}": v for o, tag in ((0.6, "6"), (0.9, "9")) for k, v in (
         ("inv", dyn[o]["inverse"]["rmse_kpa"]), ("n_inv", dyn[o]["inverse"]["switches"]),
@@ -234,6 +248,12 @@ def report(out, seeds=()):
         best, bss, chosen = pick(ss_bound) or (float("inf"), p["ss_rmse_kpa"], [])  # inf: even its own SS is over it
         free, fss, _ = pick(None)
         edge = least_ss(plans, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra, h["rmse_kpa"])
+        need = next((n_orc[o] + k for k, r in enumerate(least[o]) if r <= h["rmse_kpa"]), None)
+        figures["any" + tag] = (
+            f"With every pulse length and wait free (up to three openings a step, SS error left aside), "
+            f"{n_orc[o] + extra} openings reach {least[o][extra]:.2f} kPa; " +
+            (f"hysteresis' RMSE takes {need} ({need / n_orc[o]:.1f}x the oracle's)." if need else
+             f"even {n_orc[o] + ANY_EXTRA} openings leave {least[o][-1]:.2f} kPa, above hysteresis'."))
         figures.update({k + tag: v for k, v in (
             ("extra", extra), ("ssb", ss_bound), ("best", best), ("bss", bss), ("plan", describe_plans(chosen, large)),
             ("free", free), ("fss", fss), ("hy", h["rmse_kpa"]), ("n_hy", h["switches"]),
@@ -275,14 +295,19 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   errors is carried from step to step). A shorter pulse lowers the RMSE but settles short of the
   target; one a little short can lower the SS error of a step whose second half is still
   relaxing towards the target; and a second pulse is itself still relaxing in the step's second
-  half, so most splits raise the SS RMSE.
+  half, so most splits raise the SS RMSE. A wider search, with the SS error left aside (the table
+  above), gives each step plans of one to three openings, every pulse length and wait found by
+  coordinate descent on the plant from a few starts, and spends the added openings where they
+  gain most (exactly, per count; a step not yet searched stands in with its floor, the valve held
+  open until the target is first reached, which no plan beats). Being a local search, it shows
+  what plans reach, not that none reaches further.
   - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa), the RMSE falls only to
     {best6:.2f} kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}. Letting the SS
-    RMSE rise as it may, the best is {free6:.2f} kPa (SS {fss6:.2f}), {fverdict6}. (The paper's
+    RMSE rise as it may, the best is {free6:.2f} kPa (SS {fss6:.2f}), {fverdict6}. {any6} (The paper's
     Table II has inverse above hysteresis here too: 6.30 against 6.14 kPa.)
   - **0.9 mm:** keeping the SS RMSE within its bound ({ssb9:.3f} kPa), {best9:.2f} kPa against
     hysteresis' {hy9:.2f} ({n_hy9} openings), {verdict9}, but only at the bound's edge (SS RMSE
-    {bss9:.3f}). The plan: {plan9}. Letting the SS RMSE rise, {free9:.2f} kPa (SS {fss9:.2f}).
+    {bss9:.3f}). The plan: {plan9}. Letting the SS RMSE rise, {free9:.2f} kPa (SS {fss9:.2f}). {any9}
   - inverse-plus keeps one pulse per step. At 0.9 mm, {room9} The splits tried in inverse-plus
     did worse: a top-up aimed by the table from where the first pulse will settle (even taken
     exactly from the plant), 0.7-1.5 s after it, lands 0.4-2.7 kPa short. The pressure still

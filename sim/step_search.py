@@ -8,7 +8,7 @@ import copy
 from sim import oracle
 from sim.characterize import pressure
 from sim.evaluate import DT_S
-from sim.plugin import make_plant
+from sim.plugin import die, make_plant
 from sim.signals import get
 
 
@@ -143,3 +143,146 @@ def describe_plans(chosen, signal):
                 f"in two, at {SPLIT_FRACTIONS[(k - m) // n]:g} / {SPLIT_WAITS_S[(k - m) % n]:g} s")
         out.append(f"{before:g}->{signal.steps[i][2]:g} kPa {what}")
     return "; ".join(out) or "no step"
+
+
+# Any plan of up to three openings a step, SS error left aside: does the switch goal leave room
+# for hysteresis' RMSE at all?  (sim.step_search CLI, BENCHMARKS.md via make bench)
+
+# Where the descent starts: (pulse as a fraction of the oracle's, wait s, pulse, ...) per opening count
+FREE_STARTS = {1: ((1.0,),), 2: ((0.35, 0.4, 0.3), (0.2, 0.8, 0.5)), 3: ((0.3, 0.5, 0.2, 0.9, 0.15),)}
+
+
+def descend(cost, x, step=64):
+    """(cost, x) at a local minimum of cost over integer vectors: coordinate descent, each
+    coordinate moved by step while that helps, the step then halved down to 1."""
+    fx = cost(x)
+    while step >= 1:
+        moved = True
+        while moved:
+            moved = False
+            for i in range(len(x)):
+                for s in (step, -step):
+                    y = x[:i] + [x[i] + s] + x[i + 1:]
+                    fy = cost(y)
+                    if fy < fx:
+                        x, fx, moved = y, fy, True
+        step //= 2
+    return fx, x
+
+
+def train(x, charge):
+    """Pulses [(start tick, ticks, charge), ...] of x = [pulse, wait, pulse, ...] in ticks."""
+    pulses, t = [], 0
+    for i in range(0, len(x), 2):
+        pulses.append((t, x[i], charge))
+        t += x[i] + (x[i + 1] if i + 1 < len(x) else 0)
+    return pulses
+
+
+def free_plan(plant, target_kpa, step_s, charge, ticks, openings, dt_s=1e-3):
+    """(squared error over the step, [pulse, wait, pulse, ...] ticks): the plan of `openings`
+    pulses with the least squared error that descent finds from FREE_STARTS, SS error ignored."""
+    def cost(x):
+        if min(x) < 1:
+            return float("inf")
+        return step_errors(plant, target_kpa, train(x, charge), step_s, dt_s)[0]
+
+    starts = [[max(1, int(round(v * (ticks if i % 2 == 0 else 1 / dt_s)))) for i, v in enumerate(s)]
+              for s in FREE_STARTS[openings]]
+    return min(descend(cost, x) for x in starts)
+
+
+def floor_error(plant, target_kpa, step_s, charge, dt_s=1e-3):
+    """Squared error over the step with the valve held open until the target is first reached and
+    the pressure then held there: no plan, whatever its openings, does better."""
+    sim = copy.deepcopy(plant)
+    total = 0.0
+    for _ in range(int(round(step_s / dt_s))):
+        p = pressure(sim, sim.step(dt_s, charge, not charge))
+        if (p - target_kpa) * (1 if charge else -1) >= 0:
+            break
+        total += (p - target_kpa) ** 2 * dt_s
+    return total
+
+
+def _least(options, most_extra):
+    """Per count of added openings 0..most_extra, (least total, [option index per step]) over
+    steps whose options are [(openings added, squared error), ...], one option a step."""
+    best = {0: (0.0, [])}
+    for opts in options:
+        grown = {}
+        for used, (total, chosen) in best.items():
+            for k, (n, e) in enumerate(opts):
+                if used + n <= most_extra and (used + n not in grown or total + e < grown[used + n][0]):
+                    grown[used + n] = (total + e, chosen + [k])
+        best = grown
+    out, run = [], None
+    for used in range(most_extra + 1):  # "at most `used` added": the best of every count up to it
+        if used in best and (run is None or best[used][0] < run[0]):
+            run = best[used]
+        out.append(run)
+    return out
+
+
+def any_plan(plant_steps, most_extra, progress=lambda m: None, dt_s=1e-3):
+    """For 0..most_extra added openings, the least squared error (kPa^2 s) over every step of
+    plant_steps [(plant at the step's start, target, step s), ...], each step taking its best
+    single pulse or a free_plan of two or three openings.  Branch and bound: a step not yet
+    searched stands in with its floor_error; of those a best choice picks, the one that might gain
+    most is searched next, until the best choices pick searched steps only."""
+    options, searched = [], []
+    for plant, target, step_s in plant_steps:
+        charge, ticks = oracle.best_pulse(plant, target, plant.true_kpa, dt_s)
+        single = free_plan(plant, target, step_s, charge, ticks, 1, dt_s)[0]
+        floor = floor_error(plant, target, step_s, charge, dt_s)
+        options.append([(0, single), (1, floor), (2, floor)])
+        searched.append(False)
+    while True:
+        best = _least(options, most_extra)
+        open_ = {i for _, chosen in best for i, k in enumerate(chosen) if k and not searched[i]}
+        if not open_:
+            return [total for total, _ in best]
+        i = max(open_, key=lambda i: options[i][0][1] - options[i][1][1])  # the most it might gain
+        plant, target, step_s = plant_steps[i]
+        progress(f"searching two and three openings for step {i + 1} (to {target:g} kPa)")
+        charge, ticks = oracle.best_pulse(plant, target, plant.true_kpa, dt_s)
+        options[i] = [options[i][0]] + [(n - 1, free_plan(plant, target, step_s, charge, ticks, n, dt_s)[0])
+                                        for n in (2, 3)]
+        searched[i] = True
+
+
+def least_rmse(orifice, most_extra, progress=lambda m: None):
+    """The least large-step RMSE (kPa) any_plan finds on the built-in plant, for each count of
+    openings added to the oracle's one a step, 0..most_extra."""
+    sig = get("large-step")
+    states = []
+    oracle.run(make_plant(orifice, None, None), sig, DT_S, states)
+    totals = any_plan([(p, ref, b - a) for (a, b, ref), p in zip(sig.steps, states)], most_extra, progress, DT_S)
+    return [(t / sig.duration_s) ** 0.5 for t in totals]
+
+
+def main(argv=None):
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m sim.step_search", description=(
+        "The least large-step RMSE any plan reaches with a given number of valve openings (up to three a step, "
+        "each pulse length and wait found by coordinate descent on the plant, SS error ignored)."))
+    ap.add_argument("--orifice", type=float, default=0.6, help="built-in plant's orifice, mm (default 0.6)")
+    ap.add_argument("--most-extra", type=int, default=6, help="openings beyond one a step to try, at most (default 6)")
+    a = ap.parse_args(argv)
+    if not 0 <= a.most_extra <= 2 * len(get("large-step").steps):
+        ap.error("--most-extra must be between 0 and two a step")
+    try:
+        make_plant(a.orifice, None, None)
+    except ValueError as e:
+        die(str(e))
+    least = least_rmse(a.orifice, a.most_extra, lambda m: print(m, file=sys.stderr, flush=True))
+    n = len(get("large-step").steps)
+    print("| openings | least RMSE, kPa |\n|---|---|")
+    for k, r in enumerate(least):
+        print(f"| {n + k} | {r:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -82,6 +82,8 @@ def fake_results(seeds=()):
         plus = ctl == "inverse-plus"
         if kind == "plans":  # no other plan changes anything here
             return {"steps": [[(0.0, 0.0, 0)] * 14 + [(0.0, 0.0, 1)] * 25] * 10}
+        if kind == "any":  # below hysteresis' 2.00 from 3 added openings on
+            return {"least": [2.5, 2.2, 2.1, 1.9, 1.7, 1.5, 1.3]}
         res = {"rmse_kpa": 1.0 if plus else 2.0, "ss_rmse_kpa": 0.5 if plus else 1.0, "switches": 10}
         if kind == "main" and job[5] is None:
             t = [0.005 * k for k in range(int(signals.get(sig).duration_s / 0.005))]
@@ -106,6 +108,10 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     assert "(the ablation rows): 1.00 / 1.00 kPa" in text  # the ablation's figures reach the findings
     assert "1.00 kPa, against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
     assert "the best is 1.00 kPa (SS 0.50), below hysteresis' error" in text
+    assert "| oracle's + 2 | 12: 2.10 | 12: 2.10 |" in text
+    assert "12 openings reach 2.10 kPa; hysteresis' RMSE takes 13 (1.3x the oracle's)." in text
+    out[plus_report.key(("any", 0.6, "large-step", "oracle", 0, None))]["least"] = [2.5] * 7
+    assert "even 16 openings leave 2.50 kPa, above hysteresis'." in "\n".join(plus_report.report(out))
     # SS RMSE 0.5 against a bound of 1 over the 25 s window: (1 - 0.25) 25 kPa^2 s over 2 x 2.5 s
     assert "leaves 18.75 kPa^2 s of the SS bound's squared error: a second pulse that lands 1.94 kPa off" in text
 
@@ -166,3 +172,34 @@ def test_a_two_pulse_plan_of_a_large_step_settles_on_the_target():
     assert sim.true_kpa == pytest.approx(41.0, abs=0.1)
     assert split[4] < 0.6 * single[4]  # the split halves the step's squared error ...
     assert split[5] > single[5]  # ... and the second pulse, still relaxing, costs SS error
+
+
+def test_descend_finds_the_integer_minimum_and_least_keeps_the_best_within_each_opening_count():
+    from sim.step_search import _least, descend
+    assert descend(lambda x: (x[0] - 37) ** 2 + (x[1] + 5) ** 2, [200, 100]) == (0, [37, -5])
+    # per step, (openings added, squared error) options; the first is the single pulse
+    steps = [[(0, 10.0), (1, 4.0), (2, 3.0)], [(0, 8.0), (1, 5.0), (2, 1.0)], [(0, 2.0)]]
+    best = _least(steps, 3)
+    assert [b[0] for b in best] == [20.0, 14.0, 11.0, 7.0]
+    assert best[1][1] == [1, 0, 0] and best[2][1] == [1, 1, 0] and best[3][1] == [1, 2, 0]
+
+
+def test_a_free_plan_beats_one_pulse_and_none_beats_the_floor():
+    from sim import oracle, step_search
+    plant = Plant(0.9)
+    plant.reset(5.0)
+    charge, ticks = oracle.best_pulse(plant, 23.0, 5.0)
+    one, x1 = step_search.free_plan(plant, 23.0, 2.0, charge, ticks, 1)
+    two, x2 = step_search.free_plan(plant, 23.0, 2.0, charge, ticks, 2)
+    floor = step_search.floor_error(plant, 23.0, 2.0, charge)
+    assert len(x1) == 1 and x1[0] < ticks  # cut short: less overshoot, whatever the settled error
+    assert len(x2) == 3 and floor < two < 0.7 * one
+    assert one == pytest.approx(step_search.step_errors(plant, 23.0, [(0, x1[0], True)], 2.0)[0])
+    assert step_search.train(x2, True) == [(0, x2[0], True), (x2[0] + x2[1], x2[2], True)]
+
+
+def test_step_search_cli_rejects_an_orifice_without_a_plant_file():
+    out = subprocess.run([sys.executable, "-m", "sim.step_search", "--orifice", "0.7"], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and out.stderr.strip().splitlines() == [
+        "error: orifice_mm=0.7 has no plant file; choose one of 0.35, 0.6, 0.9"]

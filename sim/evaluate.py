@@ -10,7 +10,6 @@ that settles exactly on the target: the physical limit).  Plant tick and sensing
 """
 
 import argparse
-import hashlib
 import json
 import sys
 from pathlib import Path
@@ -20,11 +19,10 @@ from shared.hysteresis import TABLE_I_BANDS_PA
 from shared.inverse_plus import ALL, parse_opts
 from shared.lut import Lut
 from sim import loop, metrics, oracle, signals
+from sim.cache import cached, plant_files
 from sim.plugin import PlantSpecError, add_plant_options, die, make_plant
 
 CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "pid-pwm", "oracle")
-CACHE = Path("results") / "cache"
-ROOT = Path(__file__).resolve().parent.parent
 CALIBRATION_CODE = ("host/plans.py", "host/invert.py", "host/rig.py", "shared/experiment.py", "shared/blob.py")
 DT_S = 1e-3
 
@@ -46,32 +44,25 @@ def bands_for(orifice, spec, args, override=None):
 
 
 def calibrated_lut(orifice, spec, args, log=None):
-    """A fast-plan calibration of this very plant, in-process, cached under results/cache.
+    """A fast-plan calibration of this very plant, in-process, cached under results/cache (the key
+    covers the calibration code and the plant's files as well as its arguments)."""
+    def calibrate():
+        from host.invert import build_blob
+        from host.plans import make_plan, t_max_for
+        from host.rig import SimRig
 
-    The key covers the calibration code as well as the plant, so a changed plan or inversion
-    never reuses an old table."""
-    code = b"".join((ROOT / f).read_bytes() for f in CALIBRATION_CODE)
-    key = hashlib.sha1(json.dumps([orifice, spec, args or ""]).encode() + code).hexdigest()[:12]
-    path = CACHE / f"lut-{key}.bin"
-    if path.exists():
-        return path.read_bytes()
-    from host.invert import build_blob
-    from host.plans import make_plan, t_max_for
-    from host.rig import SimRig
+        if log:
+            log(f"calibrating {plant_key(orifice, spec, args)} in-process (fast plan) ...")
+        rig = SimRig(orifice, spec, args)
+        t_max = t_max_for(None if spec else orifice)
+        plan = make_plan("fast", t_max)
+        samples = []
+        while (req := plan.next_request(samples)) is not None:
+            samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
+        meta = {"plant": plant_key(orifice, spec, args), "plan": "fast", "supply_kpa": rig.info()["supply_kpa"]}
+        return build_blob(samples, t_max, {k: v for k, v in meta.items() if v != ""})[0]
 
-    if log:
-        log(f"calibrating {plant_key(orifice, spec, args)} in-process (fast plan) ...")
-    rig = SimRig(orifice, spec, args)
-    t_max = t_max_for(None if spec else orifice)
-    plan = make_plan("fast", t_max)
-    samples = []
-    while (req := plan.next_request(samples)) is not None:
-        samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
-    meta = {"plant": plant_key(orifice, spec, args), "plan": "fast", "supply_kpa": rig.info()["supply_kpa"]}
-    blob, _ = build_blob(samples, t_max, {k: v for k, v in meta.items() if v != ""})
-    CACHE.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(blob)
-    return blob
+    return cached("lut", "bin", CALIBRATION_CODE + tuple(plant_files(spec)), [orifice, spec, args or ""], calibrate)
 
 
 def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=None, bands=None, trace_path=None,

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from shared.inverse_plus import ALL, OPTION_NAMES
+from sim.cache import cached, plant_files
 from sim.evaluate import calibrated_lut, evaluate
 from sim.loop import thinned
 from sim.plugin import die, make_plant
@@ -33,6 +34,7 @@ SIGNALS = ("large-step", "small-step", "dynamic")
 DRIFTS = (("nominal", None), ("supply 70 kPa", {"supply_kpa": 70}), ("30 % stiffer wall", {"wall_stiffness_scale": 1.3}),
           ("orifice clogged 25 %", {"orifice_area_scale": 0.75}))
 ANY_EXTRA = 6  # openings beyond the oracle's on large-step that the search of any plan goes up to
+SEARCH_CODE = ("sim/step_search.py", "sim/oracle.py", "sim/signals.py", "sim/characterize.py", "sim/plugin.py")
 
 
 NO_RESIDUAL = ALL & ~dict(OPTION_NAMES)["residual"]
@@ -43,10 +45,11 @@ NO_ECONOMY = ALL & ~dict(OPTION_NAMES)["economy"]
 
 def _job(job):
     kind, o, sig, ctl, opts, args = job
-    if kind == "plans":
-        return job, {"steps": plan_changes(o)}
-    if kind == "any":
-        return job, {"least": least_rmse(o, ANY_EXTRA)}
+    if kind in ("plans", "any"):  # minutes each, and the same until the plant or the search changes
+        name, compute = ("steps", lambda: plan_changes(o)) if kind == "plans" else ("least", lambda: least_rmse(o, ANY_EXTRA))
+        data = cached(f"{kind}-{o:g}", "json", SEARCH_CODE + tuple(plant_files()), [o, ANY_EXTRA],
+                      lambda: json.dumps(compute()).encode())
+        return job, {name: json.loads(data)}
     # a drift runs on the nominal plant's table; a main run on another noise seed, on its own
     blob = calibrated_lut(o, None, args if kind == "main" else None)
     s = repeat(get(sig), 3) if kind == "drift" else sig

@@ -1,0 +1,36 @@
+"""Results that cost minutes, kept under results/cache and keyed by all they depend on: their
+arguments and the bytes of the code and plant files that made them, so that a changed plan,
+inversion, search or plant never reuses an old result."""
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+CACHE = Path("results") / "cache"
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def plant_files(spec=None):
+    """The files a plant's behaviour comes from: the built-in model and its parameter files, or a
+    plug-in's own file when its spec names one (a module spec names none)."""
+    if not spec:
+        return ["sim/plant.py", "sim/params.py"] + sorted(str(p.relative_to(ROOT)) for p in (ROOT / "sim/plants").glob("*.toml"))
+    path = Path(spec.rsplit(":", 1)[0])
+    return [str(path.resolve())] if path.suffix == ".py" and path.is_file() else []
+
+
+def cached(name, ext, files, args, compute):
+    """compute()'s bytes, from results/cache/{name}-{key}.{ext} when an earlier run made them."""
+    h = hashlib.sha1(json.dumps(args).encode())
+    for f in files:
+        h.update((ROOT / f).read_bytes())
+    path = CACHE / f"{name}-{h.hexdigest()[:12]}.{ext}"
+    if path.exists():
+        return path.read_bytes()
+    data = compute()
+    CACHE.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)  # two workers may make the same result; neither sees half of it
+    return data

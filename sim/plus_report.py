@@ -302,8 +302,8 @@ FINDINGS = """## What the figures say: why the misses miss, and what each refine
   above), gives each step plans of one to three openings, every pulse length and wait found by
   coordinate descent on the plant from a few starts, and spends the added openings where they
   gain most (exactly, per count; a step not yet searched stands in with its floor, the valve held
-  open until the target is first reached, which no plan beats). Being a local search, it shows
-  what plans reach, not that none reaches further.
+  open until the target is first reached and the pressure then held there). Being a local
+  search, it shows what plans reach, not that none reaches further.
   - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa), the RMSE falls only to
     {best6:.2f} kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}. Letting the SS
     RMSE rise as it may, the best is {free6:.2f} kPa (SS {fss6:.2f}), {fverdict6}. {any6} (The paper's

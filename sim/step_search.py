@@ -146,7 +146,7 @@ def describe_plans(chosen, signal):
 
 
 # Any plan of up to three openings a step, SS error left aside: does the switch goal leave room
-# for hysteresis' RMSE at all?  (sim.step_search CLI, BENCHMARKS.md via make bench)
+# for hysteresis' RMSE at all?  (the plus report's table, and this module's command line)
 
 # Where the descent starts: (pulse as a fraction of the oracle's, wait s, pulse, ...) per opening count
 FREE_STARTS = {1: ((1.0,),), 2: ((0.35, 0.4, 0.3), (0.2, 0.8, 0.5)), 3: ((0.3, 0.5, 0.2, 0.9, 0.15),)}
@@ -194,7 +194,7 @@ def free_plan(plant, target_kpa, step_s, charge, ticks, openings, dt_s=1e-3):
 
 def floor_error(plant, target_kpa, step_s, charge, dt_s=1e-3):
     """Squared error over the step with the valve held open until the target is first reached and
-    the pressure then held there: no plan, whatever its openings, does better."""
+    the pressure then held there: the pressure rises no faster than that, so no plan does better."""
     sim = copy.deepcopy(plant)
     total = 0.0
     for _ in range(int(round(step_s / dt_s))):
@@ -230,13 +230,14 @@ def any_plan(plant_steps, most_extra, progress=lambda m: None, dt_s=1e-3):
     single pulse or a free_plan of two or three openings.  Branch and bound: a step not yet
     searched stands in with its floor_error; of those a best choice picks, the one that might gain
     most is searched next, until the best choices pick searched steps only."""
-    options, searched = [], []
+    options, searched, oracles = [], [], []
     for plant, target, step_s in plant_steps:
         charge, ticks = oracle.best_pulse(plant, target, plant.true_kpa, dt_s)
         single = free_plan(plant, target, step_s, charge, ticks, 1, dt_s)[0]
         floor = floor_error(plant, target, step_s, charge, dt_s)
         options.append([(0, single), (1, floor), (2, floor)])
         searched.append(False)
+        oracles.append((charge, ticks))
     while True:
         best = _least(options, most_extra)
         open_ = {i for _, chosen in best for i, k in enumerate(chosen) if k and not searched[i]}
@@ -245,8 +246,7 @@ def any_plan(plant_steps, most_extra, progress=lambda m: None, dt_s=1e-3):
         i = max(open_, key=lambda i: options[i][0][1] - options[i][1][1])  # the most it might gain
         plant, target, step_s = plant_steps[i]
         progress(f"searching two and three openings for step {i + 1} (to {target:g} kPa)")
-        charge, ticks = oracle.best_pulse(plant, target, plant.true_kpa, dt_s)
-        options[i] = [options[i][0]] + [(n - 1, free_plan(plant, target, step_s, charge, ticks, n, dt_s)[0])
+        options[i] = [options[i][0]] + [(n - 1, free_plan(plant, target, step_s, *oracles[i], n, dt_s)[0])
                                         for n in (2, 3)]
         searched[i] = True
 

@@ -6,7 +6,7 @@ the RMSE most within a count of added openings and an SS bound, found exactly (b
 import copy
 
 from sim import oracle
-from sim.characterize import pressure
+from sim.characterize import pressure, run_valve
 from sim.evaluate import DT_S
 from sim.plugin import die, make_plant
 from sim.signals import get
@@ -195,10 +195,8 @@ def free_plan(plant, target_kpa, step_s, charge, ticks, openings, dt_s=1e-3):
 def floor_error(plant, target_kpa, step_s, charge, dt_s=1e-3):
     """Squared error over the step with the valve held open until the target is first reached and
     the pressure then held there: the pressure rises no faster than that, so no plan does better."""
-    sim = copy.deepcopy(plant)
     total = 0.0
-    for _ in range(int(round(step_s / dt_s))):
-        p = pressure(sim, sim.step(dt_s, charge, not charge))
+    for p in run_valve(copy.deepcopy(plant), step_s, charge, not charge, dt_s):
         if (p - target_kpa) * (1 if charge else -1) >= 0:
             break
         total += (p - target_kpa) ** 2 * dt_s

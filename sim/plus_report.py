@@ -255,7 +255,9 @@ def report(out, seeds=()):
         figures["any" + tag] = (
             f"With every pulse length and wait free (up to three openings a step, SS error left aside), "
             f"{n_orc[o] + extra} openings reach {least[o][extra]:.2f} kPa; " +
-            (f"hysteresis' RMSE takes {need} ({need / n_orc[o]:.1f}x the oracle's)." if need else
+            ("one opening a step, made shorter, already reaches hysteresis' RMSE: what binds is the SS bound."
+             if need == n_orc[o] else
+             f"hysteresis' RMSE takes {need} ({need / n_orc[o]:.1f}x the oracle's)." if need else
              f"even {n_orc[o] + ANY_EXTRA} openings leave {least[o][-1]:.2f} kPa, above hysteresis'."))
         figures.update({k + tag: v for k, v in (
             ("extra", extra), ("ssb", ss_bound), ("best", best), ("bss", bss), ("plan", describe_plans(chosen, large)),

@@ -112,6 +112,8 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     assert "12 openings reach 2.10 kPa; hysteresis' RMSE takes 13 (1.3x the oracle's)." in text
     out[plus_report.key(("any", 0.6, "large-step", "oracle", 0, None))]["least"] = [2.5] * 7
     assert "even 16 openings leave 2.50 kPa, above hysteresis'." in "\n".join(plus_report.report(out))
+    out[plus_report.key(("any", 0.6, "large-step", "oracle", 0, None))]["least"] = [1.5] * 7
+    assert "one opening a step, made shorter, already reaches hysteresis' RMSE" in "\n".join(plus_report.report(out))
     # SS RMSE 0.5 against a bound of 1 over the 25 s window: (1 - 0.25) 25 kPa^2 s over 2 x 2.5 s
     assert "leaves 18.75 kPa^2 s of the SS bound's squared error: a second pulse that lands 1.94 kPa off" in text
 

@@ -51,7 +51,16 @@ class Request:
 
 
 def t_max_for(orifice_mm):
-    return PAPER_T_MAX_US.get(round(float(orifice_mm), 2), DEFAULT_T_MAX_US) if orifice_mm else DEFAULT_T_MAX_US
+    """The valve maximum on-time for an orifice: the paper's at its three, log-log between and
+    beyond them (the time to fill the range goes about as the orifice area), the longest when the
+    orifice is unknown (a fast plan stops lengthening once the settled change stops growing)."""
+    if not orifice_mm:
+        return DEFAULT_T_MAX_US
+    d = float(orifice_mm)
+    pts = sorted(PAPER_T_MAX_US.items())
+    (d0, t0), (d1, t1) = pts[:2] if d < pts[1][0] else pts[1:]
+    slope = math.log(t1 / t0) / math.log(d1 / d0)
+    return int(min(DEFAULT_T_MAX_US, round(t0 * (d / d0) ** slope, -3)))
 
 
 class PaperPlan:

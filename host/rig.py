@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from shared.experiment import DONE, Experiment
 from shared.valves import CHARGE, DISCHARGE
 from sim.loop import to_pa
-from sim.plugin import make_plant
+from sim.plugin import make_plant, nominal_orifice, plant_name
 
 TICK_US = 1000
 
@@ -67,8 +67,9 @@ class SimRig(Rig):
     def info(self):
         orifice, spec, args = self.spec
         supply = getattr(self.plant, "sensed_supply_kpa", None)
-        return {"rig": "sim", "plant": spec or f"sim.plant:Plant(orifice_mm={orifice})",
-                "plant_args": args or "", "orifice_mm": "" if spec else str(orifice),
+        d = nominal_orifice(orifice, spec)
+        return {"rig": "sim", "plant": plant_name(orifice, spec),
+                "plant_args": args or "", "orifice_mm": "" if d is None else f"{d:g}",
                 "supply_kpa": "" if supply is None else f"{supply:.1f}", "firmware": "in-process"}
 
     def resume_from(self, sample):

@@ -12,10 +12,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def plant_files(spec=None):
-    """The files a plant's behaviour comes from: the built-in model and its parameter files, or a
-    plug-in's own file when its spec names one (a module spec names none)."""
-    if not spec:
-        return ["sim/plant.py", "sim/params.py"] + sorted(str(p.relative_to(ROOT)) for p in (ROOT / "sim/plants").glob("*.toml"))
+    """The files a plant's behaviour comes from: the built-in model and its parameter files (and
+    the zoo's draws), or a plug-in's own file when its spec names one (a module spec names none)."""
+    from sim.plugin import family
+
+    if family(spec) != "plugin":
+        return ["sim/plant.py", "sim/params.py", "sim/plant_zoo.py"] + sorted(
+            str(p.relative_to(ROOT)) for p in (ROOT / "sim/plants").glob("*.toml"))
     path = Path(spec.rsplit(":", 1)[0])
     return [str(path.resolve())] if path.suffix == ".py" and path.is_file() else []
 

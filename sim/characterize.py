@@ -10,7 +10,7 @@ works for the built-in plant and for any plug-in.
 import argparse
 import json
 
-from sim.plugin import add_plant_options, plant_from_args
+from sim.plugin import add_plant_options, plant_from_args, plant_name
 
 DT_S = 1e-3
 TABLE_I_WINDOW_S = 0.020
@@ -84,10 +84,47 @@ def dead_zone_curve(plant, charge, t_on_s=0.02, pressures=GRID_KPA, settle_s=4.0
 
 
 def relaxation(plant, charge, t_on_s=0.05, p0_kpa=None, settle_s=4.0):
-    """How far the pressure moves back after a pulse closes (kPa, positive = against the pulse)."""
+    """How far the pressure moves back from its extreme once a pulse has closed (kPa, positive =
+    against the pulse): the extreme, not the command's end, since a valve closes late."""
     p0 = (20.0 if charge else 40.0) if p0_kpa is None else p0_kpa
     r = pulse(plant, p0, charge, t_on_s, settle_s)
-    return (r["at_close_kpa"] - r["settled_kpa"]) if charge else (r["settled_kpa"] - r["at_close_kpa"])
+    return (r["peak_kpa"] - r["settled_kpa"]) if charge else (r["settled_kpa"] - r["peak_kpa"])
+
+
+def settled_pulse(plant, p0_kpa, charge, dp_kpa, settle_s=4.0):
+    """The on-time (s) of the pulse from p0 whose settled change is dp_kpa (bisection)."""
+    lo, hi = 0.0, 0.5
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        moved = pulse(plant, p0_kpa, charge, mid, settle_s)["dp_kpa"]
+        if (moved if charge else -moved) < dp_kpa:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def relaxation_left(plant, charge=True, p0_kpa=30.0, dp_kpa=5.0, after_s=1.0, settle_s=6.0):
+    """How far from where it settles (kPa) the pressure still is ``after_s`` after the valve closed,
+    for a pulse from p0 that changes the settled pressure by dp_kpa: the paper holds small steps
+    2 s and measures their steady state within them, so this is ~0 on its rig."""
+    t_on = settled_pulse(plant, p0_kpa, charge, dp_kpa, settle_s)
+    plant.reset(p0_kpa)
+    run_valve(plant, t_on, charge, not charge)
+    after = run_valve(plant, settle_s, False, False)
+    return abs(after[int(round(after_s / DT_S)) - 1] - after[-1])
+
+
+def shortest_change(plant, p0_kpa=30.0, charge=True, step_s=2.5e-4, settle_s=4.0):
+    """The smallest settled change (kPa) any pulse makes from p0: the first on-time on a 0.25 ms
+    grid that moves the pressure by more than 0.02 kPa.  Below 20 ms the valve opens partly."""
+    t = step_s
+    while t < 0.05:
+        moved = abs(pulse(plant, p0_kpa, charge, t, settle_s)["dp_kpa"])
+        if moved > 0.02:
+            return moved
+        t += step_s
+    return None
 
 
 def report(plant):
@@ -97,6 +134,9 @@ def report(plant):
         "table_i_kpa": {"inflation": infl, "deflation": defl},
         "min_pulse_from_0_kpa": pulse(plant, 0.0, True, 0.02)["dp_kpa"],
         "relaxation_kpa": {"inflation": relaxation(plant, True), "deflation": relaxation(plant, False)},
+        "relaxation_left_1s_kpa": {"inflation": relaxation_left(plant, True), "deflation": relaxation_left(plant, False)},
+        "shortest_change_30_kpa": {"inflation": shortest_change(plant, 30.0, True),
+                                   "deflation": shortest_change(plant, 30.0, False)},
         "dead_zone_kpa": {
             "pressures_kpa": list(GRID_KPA),
             "inflation": dead_zone_curve(plant, True),
@@ -125,6 +165,10 @@ def plot_report(rep, path, title):
     plt.close(fig)
 
 
+def fmt_kpa(v):
+    return "none" if v is None else f"{v:.2f} kPa"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m sim.characterize", description=__doc__.split("\n\n")[0])
     add_plant_options(ap)
@@ -133,11 +177,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     plant = plant_from_args(args)
     rep = report(plant)
-    name = args.plant or f"paper-{args.orifice:g} mm"
+    name = plant_name(args.orifice, args.plant)
     if args.plot:
         plot_report(rep, args.plot, name)
     if args.json:
-        print(json.dumps(rep))
+        params = getattr(plant, "params", None)
+        print(json.dumps(dict(rep, plant=name, **({"params": params} if params else {}))))
         return
     dz = rep["dead_zone_kpa"]
     print(f"plant: {name}")
@@ -147,6 +192,9 @@ def main(argv=None):
     print(f"  20 ms pulse from 0 kPa        {rep['min_pulse_from_0_kpa']:.2f} kPa settled")
     print(f"  relaxation after 50 ms        inflation {rep['relaxation_kpa']['inflation']:.2f} kPa, "
           f"deflation {rep['relaxation_kpa']['deflation']:.2f} kPa")
+    left, short = rep["relaxation_left_1s_kpa"], rep["shortest_change_30_kpa"]
+    print(f"  left 1 s after a 5 kPa pulse  inflation {left['inflation']:.2f} kPa, deflation {left['deflation']:.2f} kPa")
+    print(f"  smallest change from 30 kPa   inflation {fmt_kpa(short['inflation'])}, deflation {fmt_kpa(short['deflation'])}")
     print("  dead zone (settled dP of 20 ms), kPa:")
     print("    P_i   " + " ".join(f"{p:6.1f}" for p in dz["pressures_kpa"]))
     print("    infl  " + " ".join(f"{d:6.2f}" for d in dz["inflation"]))

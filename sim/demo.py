@@ -22,12 +22,14 @@ from pathlib import Path
 
 from host.plans import FAST_BUDGET
 from shared.lut import Lut
+from sim import plant_report
 from sim.evaluate import calibrated_lut, evaluate
 from sim.loop import thinned
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 ORIFICES = (0.35, 0.6, 0.9)
+PLANTS = [f"{fam}-{d:g}" for fam in plant_report.FAMILIES for d in ORIFICES]
 SIGNALS = ("large-step", "small-step", "dynamic")
 CONTROLLERS = ("hysteresis", "inverse", "pid-pwm", "oracle")
 # Experiments of the over-serial calibration: a quick plan (the in-process one is full).  At 150 the
@@ -50,32 +52,6 @@ PAPER = {
 
 def say(msg):
     print(msg, flush=True)
-
-
-def _characterize(orifice):
-    from sim.characterize import report
-    from sim.plant import Plant
-
-    return orifice, report(Plant(orifice))
-
-
-def write_plant_report(reports):
-    """results/PLANT.md: the simulated rig's physical facts beside the paper's (Sec. IV-V)."""
-    paper_t1 = {0.35: (1.38, 0.62), 0.6: (7.74, 3.47), 0.9: (14.42, 6.56)}
-    rows = []
-    for d, rep in reports:
-        dz = rep["dead_zone_kpa"]
-        mid = min(v for p, v in zip(dz["pressures_kpa"], dz["inflation"]) if 15 <= p <= 45)
-        t1 = rep["table_i_kpa"]
-        rows.append(f"| {d} mm | {t1['inflation']:.2f} ({paper_t1[d][0]}) | {t1['deflation']:.2f} ({paper_t1[d][1]}) | "
-                    f"{rep['rise_10_90_s']:.3f} | {rep['min_pulse_from_0_kpa']:.2f} | {mid:.2f} | "
-                    f"{rep['relaxation_kpa']['inflation']:.2f} / {rep['relaxation_kpa']['deflation']:.2f} |")
-    text = "\n".join([
-        "# The simulated rig against the paper", "", "Made by `make demo` (`python -m sim.characterize` per orifice).", "",
-        "| orifice | Table I inflation, kPa (paper) | deflation (paper) | 10-90 % rise, s (paper 0.19 at 0.9) | "
-        "20 ms pulse from 0 kPa, kPa (paper 1.60 at 0.35) | smallest 20 ms inflation in 15-45 kPa | "
-        "relaxation after 50 ms, infl / defl, kPa |", "|---|---|---|---|---|---|---|", *rows, ""])
-    (RESULTS / "PLANT.md").write_text(text)
 
 
 def _calibrate(orifice):
@@ -295,7 +271,8 @@ def main():
     say("[1/5] virtual board: flashing and calibrating over serial (in the background) ...")
     say("[2/5] calibrating the three orifices in-process (fast plan; cached in results/cache) ...")
     with ProcessPoolExecutor(2) as pool:
-        write_plant_report(pool.map(_characterize, ORIFICES))
+        plant_report.write(list(pool.map(plant_report.measure, PLANTS)), RESULTS / "PLANT.md")
+        say("      results/PLANT.md: the default and slow-wall plants beside the paper")
         for d, blob in pool.map(_calibrate, ORIFICES):
             (RESULTS / "cache" / f"lut-{d:g}.bin").write_bytes(blob)
             say(f"      {d} mm: table ready ({len(blob)} bytes)")

@@ -20,23 +20,22 @@ from shared.inverse_plus import ALL, parse_opts
 from shared.lut import Lut
 from sim import loop, metrics, oracle, signals
 from sim.cache import cached, plant_files
-from sim.plugin import PlantSpecError, add_plant_options, die, make_plant
+from sim.plugin import (PlantSpecError, add_plant_options, canonical, die, make_plant, nominal_orifice, paper_orifice,
+                        plant_name)
 
 CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "pid-pwm", "oracle")
 CALIBRATION_CODE = ("host/plans.py", "host/invert.py", "host/rig.py", "shared/experiment.py", "shared/blob.py")
 DT_S = 1e-3
 
 
-def plant_key(orifice, spec, args):
-    return f"paper-{orifice:g}" if not spec else spec
-
-
 def bands_for(orifice, spec, args, override=None):
-    """(inflation, deflation) hysteresis bands in Pa."""
+    """(inflation, deflation) hysteresis bands in Pa: Table I on the paper's rig (``paper-D`` and
+    ``slow-wall-D``), measured the paper's way on any other plant."""
     if override:
         return override
-    if not spec and round(orifice * 1000) in TABLE_I_BANDS_PA:
-        return TABLE_I_BANDS_PA[round(orifice * 1000)]
+    d = paper_orifice(orifice, spec)
+    if d is not None and round(d * 1000) in TABLE_I_BANDS_PA:
+        return TABLE_I_BANDS_PA[round(d * 1000)]
     from sim.characterize import table_i_bands
 
     infl, defl = table_i_bands(make_plant(orifice, spec, args))
@@ -46,20 +45,22 @@ def bands_for(orifice, spec, args, override=None):
 def calibrated_lut(orifice, spec, args, log=None):
     """A fast-plan calibration of this very plant, in-process, cached under results/cache (the key
     covers the calibration code and the plant's files as well as its arguments)."""
+    orifice, spec = canonical(orifice, spec)
+
     def calibrate():
         from host.invert import build_blob
         from host.plans import make_plan, t_max_for
         from host.rig import SimRig
 
         if log:
-            log(f"calibrating {plant_key(orifice, spec, args)} in-process (fast plan) ...")
+            log(f"calibrating {plant_name(orifice, spec)} in-process (fast plan) ...")
         rig = SimRig(orifice, spec, args)
-        t_max = t_max_for(None if spec else orifice)
+        t_max = t_max_for(nominal_orifice(orifice, spec))
         plan = make_plan("fast", t_max)
         samples = []
         while (req := plan.next_request(samples)) is not None:
             samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
-        meta = {"plant": plant_key(orifice, spec, args), "plan": "fast", "supply_kpa": rig.info()["supply_kpa"]}
+        meta = {"plant": plant_name(orifice, spec), "plan": "fast", "supply_kpa": rig.info()["supply_kpa"]}
         return build_blob(samples, t_max, {k: v for k, v in meta.items() if v != ""})[0]
 
     return cached("lut", "bin", CALIBRATION_CODE + tuple(plant_files(spec)), [orifice, spec, args or ""], calibrate)
@@ -68,6 +69,7 @@ def calibrated_lut(orifice, spec, args, log=None):
 def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=None, bands=None, trace_path=None,
              log=None, plus_opts=ALL, ss_after_pulses=0):
     """Run one closed loop; returns (metrics dict, run records)."""
+    orifice, spec = canonical(orifice, spec)
     sig = signals.get(signal) if isinstance(signal, str) else signal
     plant = make_plant(orifice, spec, args)
     if controller == "oracle":
@@ -88,7 +90,7 @@ def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=Non
         from sim.pidpwm import PidPwm
         from sim.tune import gains_for
 
-        g = gains_for(plant_key(orifice, spec, args), orifice, spec, args)
+        g = gains_for(plant_name(orifice, spec), orifice, spec, args)
         ctl, cfg = PidPwm(g["kp"], g["ki"], g["kd"]), None
     else:
         raise ValueError(f"unknown controller {controller!r}")
@@ -180,7 +182,7 @@ def main(argv=None):
     except PlantSpecError as e:
         die(str(e))
     if a.plot:
-        plot_run(run, a.plot, f"{a.controller} on {sig.name} ({a.plant or f'{a.orifice:g} mm'})")
+        plot_run(run, a.plot, f"{a.controller} on {sig.name} ({plant_name(a.orifice, a.plant)})")
     if a.json:
         print(json.dumps(res))
     else:

@@ -8,7 +8,8 @@ raising ``ParamError`` with a message that names the key (and the file).
 import tomllib
 
 # key: (section, rule, unit and meaning)
-#   rule "pos": > 0, "nonneg": >= 0, "ratio": strictly between 0 and 1, "int": whole number >= 0
+#   rule "pos": > 0, "nonneg": >= 0, "ratio": strictly between 0 and 1, "unit": 0 <= x < 1,
+#   "int": whole number >= 0
 SCHEMA = {
     "supply_kpa": ("supply", "pos", "receiver set point, kPa gauge"),
     "receiver_volume_l": ("supply", "pos", "air receiver volume, L"),
@@ -19,9 +20,11 @@ SCHEMA = {
     "open_delay_ms": ("valve", "nonneg", "command on to armature motion; the minimum effective on-time, ms"),
     "close_delay_ms": ("valve", "nonneg", "command off to armature return, ms"),
     "stroke_ms": ("valve", "pos", "armature travel time, ms"),
+    "release_build_ms": ("valve", "nonneg", "energized time past pull-in before the full close delay holds, ms"),
     "orifice_mm": ("orifice", "pos", "restrictor diameter, mm"),
     "orifice_cd": ("orifice", "pos", "discharge coefficient of the restrictor"),
     "orifice_area_scale": ("orifice", "pos", "effective-area factor (0.75 = partly clogged)"),
+    "exhaust_area_scale": ("orifice", "pos", "effective-area factor of the discharge path alone (exhaust port, silencer)"),
     "critical_ratio": ("orifice", "ratio", "ISO 6358 critical pressure ratio b"),
     "laminar_ratio": ("orifice", "ratio", "pressure ratio above which flow is taken as linear"),
     "tube_id_mm": ("tubing", "pos", "tubing inner diameter, mm"),
@@ -35,6 +38,8 @@ SCHEMA = {
     "spring_x1_mm": ("actuator", "pos", "displacement over which the initial stiffness fades, mm"),
     "strain_limit_mm": ("actuator", "pos", "displacement where strain limiting engages, mm"),
     "strain_k_n_per_mm2": ("actuator", "nonneg", "quadratic hardening beyond the strain limit, N/mm^2"),
+    "creep_fraction": ("actuator", "unit", "share of the mid-range wall compliance that creeps, 0 <= f < 1"),
+    "creep_tau_s": ("actuator", "pos", "time constant of the creeping share, s"),
     "wall_stiffness_scale": ("actuator", "pos", "multiplies the spring force (1.3 = 30 % stiffer)"),
     "polytropic_n": ("gas", "pos", "polytropic exponent in the actuator"),
     "temperature_k": ("gas", "pos", "supply and ambient temperature, K"),
@@ -66,6 +71,8 @@ def _check(key, value, where):
         raise ParamError(f"{where}: key '{key}' must be >= 0, got {value:g}")
     if rule == "ratio" and not 0 < value < 1:
         raise ParamError(f"{where}: key '{key}' must lie strictly between 0 and 1, got {value:g}")
+    if rule == "unit" and not 0 <= value < 1:
+        raise ParamError(f"{where}: key '{key}' must be >= 0 and < 1, got {value:g}")
     if rule == "int" and value != int(value):
         raise ParamError(f"{where}: key '{key}' must be a whole number, got {value:g}")
     return value

@@ -31,21 +31,21 @@ T0 = 293.15  # ISO 6358 reference temperature, K
 _CHOKE = math.sqrt(GAMMA) * (2.0 / (GAMMA + 1.0)) ** ((GAMMA + 1.0) / (2.0 * (GAMMA - 1.0)))
 
 
-def available_orifices():
-    """Orifice diameters (mm) that have a parameter file, as strings like '0.9'."""
-    return sorted(p.stem.split("-", 1)[1] for p in PLANT_DIR.glob("paper-*.toml"))
+def available_orifices(family="paper"):
+    """Orifice diameters (mm) that a family has a parameter file for, as strings like '0.9'."""
+    return sorted((p.stem[len(family) + 1:] for p in PLANT_DIR.glob(f"{family}-*.toml")), key=float)
 
 
-def plant_file(orifice_mm):
-    """The TOML file of a built-in orifice; ValueError if there is none."""
-    names = {float(o): o for o in available_orifices()}
+def plant_file(orifice_mm, family="paper"):
+    """The TOML file of a built-in plant family at an orifice; ValueError if there is none."""
+    names = {float(o): o for o in available_orifices(family)}
     try:
         key = names[float(orifice_mm)]
     except (KeyError, ValueError):
         raise ValueError(
-            f"orifice_mm={orifice_mm!r} has no plant file; choose one of {', '.join(names.values())}"
+            f"orifice_mm={orifice_mm!r} has no {family} plant file; choose one of {', '.join(names.values())}"
         ) from None
-    return PLANT_DIR / f"paper-{key}.toml"
+    return PLANT_DIR / f"{family}-{key}.toml"
 
 
 def sonic_conductance(diameter_mm, cd, temperature_k=T0):
@@ -55,31 +55,44 @@ def sonic_conductance(diameter_mm, cd, temperature_k=T0):
 
 
 class Valve:
-    """A 2/2 solenoid valve: delays, finite stroke, minimum effective on-time = open delay."""
+    """A 2/2 solenoid valve: delays, finite stroke, minimum effective on-time = open delay.
 
-    def __init__(self, open_delay_s, close_delay_s, stroke_s):
+    The armature holds for the close delay after the command drops, but a coil switched off
+    sooner than ``release_build_s`` after pull-in has stored less flux and lets go in
+    proportion; so a pulse just past the open delay lifts the armature partly, and the
+    smallest charge shrinks continuously to nothing (0 keeps the full delay for every pulse).
+    """
+
+    def __init__(self, open_delay_s, close_delay_s, stroke_s, release_build_s=0.0):
         self.open_delay_s = open_delay_s
         self.close_delay_s = close_delay_s
+        self.release_build_s = release_build_s
         self.rate = 1.0 / stroke_s
         self.reset()
 
     def reset(self):
         self.cmd = False
         self.since_edge_s = 1e9  # time since the last command edge
-        self.pulled_in = False  # armature force present at the last off edge
+        self.hold_s = 0.0  # how long the armature stays energized after the last off edge
         self.opening = 0.0  # 0 closed .. 1 fully open
 
     def advance(self, h, cmd):
         if cmd != self.cmd:
             if not cmd:
-                self.pulled_in = self.since_edge_s >= self.open_delay_s
+                held = self.since_edge_s - self.open_delay_s  # energized time past pull-in
+                if held < 0.0:
+                    self.hold_s = -1.0  # never pulled in
+                elif self.release_build_s > 0.0 and held < self.release_build_s:
+                    self.hold_s = self.close_delay_s * held / self.release_build_s
+                else:
+                    self.hold_s = self.close_delay_s
             self.cmd = cmd
             self.since_edge_s = 0.0
         self.since_edge_s += h
         if cmd:
             energized = self.since_edge_s >= self.open_delay_s
         else:
-            energized = self.pulled_in and self.since_edge_s < self.close_delay_s
+            energized = self.since_edge_s < self.hold_s
         if energized:
             self.opening = min(1.0, self.opening + h * self.rate)
         elif self.opening > 0.0:
@@ -95,8 +108,10 @@ class Plant:
     ``seed``, ...).  Unknown keys and out-of-range values raise ``sim.params.ParamError``.
     """
 
-    def __init__(self, orifice_mm=0.9, file=None, **overrides):
-        path = Path(file) if file else plant_file(orifice_mm)
+    def __init__(self, orifice_mm=None, file=None, **overrides):
+        if file and orifice_mm is not None:
+            overrides["orifice_mm"] = orifice_mm  # a file's own orifice, overridden
+        path = Path(file) if file else plant_file(0.9 if orifice_mm is None else orifice_mm)
         self.params = load_params(path, overrides)
         self.id = path.stem
         self._derive()
@@ -113,6 +128,7 @@ class Plant:
         c_valve = sonic_conductance(p["valve_bore_mm"], p["valve_cd"], T0)
         # Two restrictions in series: conductances add like resistances in quadrature.
         self.conductance = 1.0 / math.sqrt(1.0 / c_orifice**2 + 1.0 / c_valve**2)
+        self.conductance_out = self.conductance * p["exhaust_area_scale"]
         self.b = p["critical_ratio"]
         self.r_lam = p["laminar_ratio"]
         self.phi_lam = math.sqrt(1.0 - ((self.r_lam - self.b) / (1.0 - self.b)) ** 2)
@@ -127,12 +143,20 @@ class Plant:
         self.x1 = p["spring_x1_mm"] * 1e-3
         self.x2 = p["strain_limit_mm"] * 1e-3
         self.kh = p["strain_k_n_per_mm2"] * 1e6 * s
+        # Creep: a share of the wall's mid-range compliance that follows the pressure only with a
+        # lag (a viscoelastic layer), up to the pressure where strain limiting engages.
+        f = p["creep_fraction"]
+        self.creep_c = f / (1.0 - f) * self.area**2 / self.kmid  # m^3 per Pa
+        self.creep_p_max = self.spring_force(self.x2) / self.area
+        self.creep_tau = p["creep_tau_s"]
         self.vr = p["receiver_volume_l"] * 1e-3
         self.supply_set = self.patm + p["supply_kpa"] * 1e3
         self.pump_max = p["pump_flow_lpm"] / 60000.0 * RHO0
         self.pump_band = p["pump_band_kpa"] * 1e3
-        self.valve_c = Valve(p["open_delay_ms"] * 1e-3, p["close_delay_ms"] * 1e-3, p["stroke_ms"] * 1e-3)
-        self.valve_d = Valve(p["open_delay_ms"] * 1e-3, p["close_delay_ms"] * 1e-3, p["stroke_ms"] * 1e-3)
+        timing = (p["open_delay_ms"] * 1e-3, p["close_delay_ms"] * 1e-3, p["stroke_ms"] * 1e-3,
+                  p["release_build_ms"] * 1e-3)
+        self.valve_c = Valve(*timing)
+        self.valve_d = Valve(*timing)
         self.full_counts = (1 << int(p["adc_bits"])) - 1
         self.range_pa = p["sensor_range_kpa"] * 1e3
         self.noise = p["noise_counts"]
@@ -161,13 +185,18 @@ class Plant:
                 hi = mid
         return 0.5 * (lo + hi)
 
+    def creep_static(self, p_gauge_pa):
+        """Volume (m^3) the creeping layer reaches when held at a gauge pressure."""
+        return self.creep_c * min(max(p_gauge_pa, 0.0), self.creep_p_max)
+
     def reset(self, p0_kpa):
         """Settle the actuator at p0_kpa gauge, the receiver at its set point, both valves closed."""
         p_abs = self.patm + max(0.0, p0_kpa) * 1e3
         self.x = self.static_x(p_abs - self.patm)
         self.v = 0.0
+        self.vc = self.creep_static(p_abs - self.patm)
         rho = self.rho_atm * (p_abs / self.patm) ** (1.0 / self.n)
-        self.m = rho * (self.v0 + self.area * self.x)
+        self.m = rho * (self.v0 + self.area * self.x + self.vc)
         self.p = p_abs
         self.ps = self.supply_set
         self.valve_c.reset()
@@ -177,7 +206,7 @@ class Plant:
         self.flow_out = 0.0
 
     # -- physics ---------------------------------------------------------------------------
-    def _flow(self, p_up, p_down, t_up):
+    def _flow(self, p_up, p_down, t_up, conductance):
         """ISO 6358 mass flow (kg/s) from p_up to p_down; zero unless p_up > p_down."""
         if p_up <= p_down:
             return 0.0
@@ -189,7 +218,7 @@ class Plant:
             phi = math.sqrt(1.0 - q * q)
         else:
             phi = self.phi_lam * (1.0 - r) / (1.0 - self.r_lam)
-        return self.conductance * RHO0 * p_up * math.sqrt(T0 / t_up) * phi
+        return conductance * RHO0 * p_up * math.sqrt(T0 / t_up) * phi
 
     def step(self, dt_s, charge, discharge):
         """Advance dt_s with the valves commanded as given; return the sensed gauge kPa."""
@@ -203,11 +232,11 @@ class Plant:
         patm, n = self.patm, self.n
         s_c = self.valve_c.advance(h, charge)
         s_d = self.valve_d.advance(h, discharge)
-        vol = self.v0 + self.area * self.x
+        vol = self.v0 + self.area * self.x + self.vc
         p = self.p
         t_act = p * vol / (self.m * R_AIR)
-        q_in = s_c * self._flow(self.ps, p, self.temp) if s_c > 0.0 else 0.0
-        q_out = s_d * self._flow(p, patm, t_act) if s_d > 0.0 else 0.0
+        q_in = s_c * self._flow(self.ps, p, self.temp, self.conductance) if s_c > 0.0 else 0.0
+        q_out = s_d * self._flow(p, patm, t_act, self.conductance_out) if s_d > 0.0 else 0.0
         dm = h * (q_in - q_out)
         # Never let one step carry the actuator past the pressure that drives it.
         m_sup = self.rho_atm * (self.ps / patm) ** (1.0 / n) * vol
@@ -228,7 +257,9 @@ class Plant:
         self.x += h * self.v
         if self.x < 0.0:
             self.x, self.v = 0.0, 0.0
-        vol = self.v0 + self.area * self.x
+        if self.creep_c:
+            self.vc += (self.creep_static(p - patm) - self.vc) * (1.0 - math.exp(-h / self.creep_tau))
+        vol = self.v0 + self.area * self.x + self.vc
         self.p = patm * (self.m / (vol * self.rho_atm)) ** n
         self.flow_in, self.flow_out = q_in, q_out
         self.t += h

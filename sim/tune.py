@@ -15,7 +15,7 @@ from pathlib import Path
 
 from sim import loop, metrics
 from sim.pidpwm import PidPwm
-from sim.plugin import add_plant_options, make_plant, plant_from_args
+from sim.plugin import add_plant_options, make_plant, plant_from_args, plant_name
 from sim.signals import Signal, _held
 
 TUNING_FILE = Path(__file__).resolve().parent / "tuning.json"
@@ -60,7 +60,7 @@ def main(argv=None):
     add_plant_options(ap)
     a = ap.parse_args(argv)
     g = tune(plant_from_args(a))
-    key = f"paper-{a.orifice:g}" if not a.plant else a.plant
+    key = plant_name(a.orifice, a.plant)
     data = json.loads(TUNING_FILE.read_text()) if TUNING_FILE.exists() else {}
     data[key] = g
     TUNING_FILE.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")

@@ -56,7 +56,7 @@ def test_board_vents_a_leak_and_latches_the_fault():
 def test_calibration_survives_a_board_that_stops(tmp_path):
     raw = tmp_path / "lut.csv"
     args = [sys.executable, "host/calibrate.py", "--out", str(tmp_path / "lut.bin"), "--raw", str(raw), "--t-max",
-            "0.4", "--budget", "30", "--holdout", "0", "--quiet", "--timeout", "5"]
+            "0.4", "--budget", "40", "--holdout", "0", "--quiet", "--timeout", "5"]
     with VBoard("--orifice", "0.9") as board:
         proc = subprocess.Popen(args + ["--port", board.port], cwd=ROOT, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
@@ -70,7 +70,7 @@ def test_calibration_survives_a_board_that_stops(tmp_path):
     with VBoard("--orifice", "0.9") as board:
         r = run(args + ["--port", board.port, "--resume", "--json"], timeout=600)
     assert r.returncode == 0, r.stderr
-    assert len(read(raw)[1]) == 30 and read(raw)[1][:kept] == before
+    assert len(read(raw)[1]) == 40 and read(raw)[1][:kept] == before
 
 
 def fake_board(reply):

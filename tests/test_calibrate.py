@@ -194,7 +194,7 @@ def test_resume_refuses_other_settings(fast_0_9, tmp_path):
     raw = tmp_path / "lut.csv"
     raw.write_text((d / "lut.csv").read_text())
     r = calibrate("--sim", "--orifice", "0.6", "--out", tmp_path / "lut.bin", "--resume", "--quiet")
-    one_line_failure(r, "cannot resume", "orifice_mm")
+    one_line_failure(r, "cannot resume", "plant", "paper-0.6")
 
 
 def test_supply_out_of_range_writes_no_table(tmp_path):

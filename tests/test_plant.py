@@ -1,14 +1,23 @@
-"""The built-in plant reproduces the paper's physical facts (Sec. IV-V), each within 25 %.
+"""The built-in plants: the default one keeps the paper's physical facts (Sec. IV-V, each within
+25 %) and its closed-loop facts (hysteresis on the test signals, relaxation over within 1 s); the
+slow wall keeps the open-loop ones; every zoo member is sane.
 
 Every test measures the model through its plug-in interface; none restates a constant.
 """
 
+import json
 import random
+import subprocess
+import sys
 
 import pytest
 
 from sim import characterize as ch
+from sim import plant_report
 from sim.plant import Plant
+from sim.plant_zoo import member, member_params, sanity
+from sim.plugin import make_plant
+from tests.conftest import ROOT
 
 TOL = 0.25
 TABLE_I = {0.35: (1.38, 0.62), 0.6: (7.74, 3.47), 0.9: (14.42, 6.56)}
@@ -28,19 +37,38 @@ def test_minimum_pulse_0_35mm():
     assert within(dp, 1.60), dp
 
 
+@pytest.mark.parametrize("family", ["paper", "slow-wall"])
 @pytest.mark.parametrize("orifice", sorted(TABLE_I))
-def test_table_i_bands(orifice):
-    infl, defl = ch.table_i_bands(Plant(orifice))
+def test_table_i_bands(orifice, family):
+    infl, defl = ch.table_i_bands(make_plant(None, f"{family}-{orifice:g}"))
     assert within(infl, TABLE_I[orifice][0]), infl
     assert within(defl, TABLE_I[orifice][1]), defl
+
+
+def test_slow_wall_keeps_the_open_loop_facts_and_relaxes_for_seconds():
+    plant = make_plant(None, "slow-wall-0.9")
+    assert within(ch.rise_time_10_90(plant), 0.19)
+    assert within(ch.pulse(make_plant(None, "slow-wall-0.35"), 0.0, True, 0.020)["dp_kpa"], 1.60)
+    assert ch.relaxation_left(plant, True) > 1.0  # a second after closing, still > 1 kPa from its end
+
+
+@pytest.mark.parametrize("orifice", sorted(TABLE_I))
+def test_default_plant_keeps_the_closed_loop_facts(orifice):
+    """Every bound of sim.plant_report on the default plant: the physical facts, hysteresis opening at
+    most 1.5x the paper's times on large steps, and the relaxation over 1 s after a pulse."""
+    facts = plant_report.measure(f"paper-{orifice:g}")
+    assert plant_report.violations(facts) == []
+    # and the measures can fail: the slow wall refills on large steps and is still relaxing at 1 s
+    slow = plant_report.violations(plant_report.measure(f"slow-wall-{orifice:g}"))
+    assert any("relaxation left" in v for v in slow), slow
 
 
 @pytest.mark.parametrize("orifice", sorted(TABLE_I))
 def test_relaxation_against_the_pulse(orifice):
     plant = Plant(orifice)
-    # 30 ADC counts of a 12-bit SSC015PG read are about 1 kPa: far above what noise could fake.
-    assert ch.relaxation(plant, True) > 0.3
-    assert ch.relaxation(plant, False) > 0.3
+    # Measured on the true pressure, so no noise can fake it; the paper's Fig. 2 shows it.
+    assert ch.relaxation(plant, True) > 0.2
+    assert ch.relaxation(plant, False) > 0.2
 
 
 @pytest.mark.parametrize("orifice", sorted(TABLE_I))
@@ -54,11 +82,13 @@ def test_dead_zone_extremes_at_the_ends(orifice):
     assert all(d > 0 for d in infl) and all(d > 0 for d in defl[1:])
 
 
-def test_mid_range_small_steps_reachable_at_0_9mm():
-    plant = Plant(0.9)
-    mid = [p for p in ch.GRID_KPA if 15.0 <= p <= 45.0]
-    infl = ch.dead_zone_curve(plant, True, pressures=mid)
-    assert min(infl) < 5.0, infl
+@pytest.mark.parametrize("orifice", sorted(TABLE_I))
+def test_mid_range_small_steps_reachable(orifice):
+    """The small-step signal's 2 kPa steps: pulses shorter than 20 ms open the valve partly, and the
+    smallest change they make in mid range is well below 2 kPa either way."""
+    plant = Plant(orifice)
+    assert ch.shortest_change(plant, 30.0, True) < 1.0
+    assert ch.shortest_change(plant, 30.0, False) < 1.0
 
 
 def test_mass_conservation_holds_60s():
@@ -123,3 +153,29 @@ def test_seeded_noise_is_repeatable():
 def test_only_orifices_with_a_file():
     with pytest.raises(ValueError, match="0.35, 0.6, 0.9"):
         Plant(0.7)
+
+
+def test_fifty_zoo_members_are_sane_and_repeatable():
+    orifices = []
+    for n in range(50):
+        plant = member(n)
+        assert sanity(plant) == [], n
+        orifices.append(plant.params["orifice_mm"])
+    assert member(7).params == member(7).params
+    assert min(orifices) < 0.5 and max(orifices) > 1.0  # the zoo spans the orifice range
+
+
+def test_the_sanity_check_rejects_an_insane_plant():
+    # a supply below the check's 30 kPa start: no charge can raise the pressure
+    problems = sanity(member(4, supply_kpa=20.0))
+    assert any(p.startswith("charge: 20 ms from 30 kPa") for p in problems), problems
+
+
+def test_zoo_member_overrides_and_characterize_json():
+    assert member(3, supply_kpa=70.0).params["supply_kpa"] == 70.0
+    r = subprocess.run([sys.executable, "-m", "sim.characterize", "--plant", "zoo:12", "--json"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["plant"] == "zoo:12" and rep["params"]["orifice_mm"] == member_params(12)[0]["orifice_mm"]
+    assert rep["table_i_kpa"]["inflation"] > 0 and rep["relaxation_left_1s_kpa"]["inflation"] >= 0

@@ -67,7 +67,9 @@ def one_line_error(r, *needles):
         ("nosuchmodule_xyz:Plant", "cannot import"),
         ("tests/test_plugin.py:Missing", "no attribute 'Missing'"),
         ("tests/test_plugin.py:NoStep", "lacks step()"),
-        ("justaname", "expected path/file.py:Class"),
+        ("justaname", "unknown plant; built-in names are paper-0.35, paper-0.6, paper-0.9, slow-wall-0.35"),
+        ("paper-0.7", "unknown plant; built-in names are"),
+        ("zoo:many", "unknown plant"),
     ],
 )
 def test_bad_plant_spec(spec, needle):
@@ -101,9 +103,9 @@ def edited_plant_file(tmp_path, old, new):
 @pytest.mark.parametrize(
     "old,new,needles",
     [
-        ("dead_volume_ml = 22.0", "", ["missing key 'dead_volume_ml'"]),
+        ("dead_volume_ml = 14.0", "", ["missing key 'dead_volume_ml'"]),
         ("seed = 1", "seed = 1\nwobble = 3", ["unknown key 'wobble'"]),
-        ("dead_volume_ml = 22.0", "dead_volume_ml = -22.0", ["'dead_volume_ml'", "> 0"]),
+        ("dead_volume_ml = 14.0", "dead_volume_ml = -14.0", ["'dead_volume_ml'", "> 0"]),
         ("orifice_mm = 0.9", "orifice_mm = 0.0", ["'orifice_mm'"]),
         ("piston_mass_g = 50.0", "piston_mass_g = -5", ["'piston_mass_g'"]),
         ("supply_kpa = 100.0", "supply_kpa = 1OO", ["unparsable TOML"]),
@@ -121,3 +123,33 @@ def test_own_plant_file_loads(tmp_path):
     r = run("-m", "sim.characterize", "--plant-args", json.dumps({"file": str(path)}), "--json")
     assert r.returncode == 0, r.stderr
     assert 8 < json.loads(r.stdout)["table_i_kpa"]["inflation"] < 14.05
+
+
+def characterize(*args):
+    r = run("-m", "sim.characterize", *args, "--json")
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_one_name_for_a_plant_everywhere():
+    """``--plant paper-D`` is ``--orifice D``; ``slow-wall-D`` and ``zoo:N`` are plants of their own,
+    and ``--plant-args`` overrides keys on any of them."""
+    short, named = characterize("--orifice", "0.6"), characterize("--plant", "paper-0.6")
+    assert short == named and named["plant"] == "paper-0.6"
+    slow = characterize("--plant", "slow-wall-0.6")
+    assert slow["plant"] == "slow-wall-0.6" and slow["params"]["damping_ns_per_m"] != named["params"]["damping_ns_per_m"]
+    weak = characterize("--plant", "slow-wall-0.6", "--plant-args", '{"supply_kpa": 70}')
+    assert weak["params"]["supply_kpa"] == 70 and weak["table_i_kpa"]["inflation"] < slow["table_i_kpa"]["inflation"]
+
+
+def test_named_plants_through_evaluate_and_calibrate(tmp_path):
+    r = run("-m", "sim.evaluate", "--controller", "hysteresis", "--signal", "large-step", "--plant", "slow-wall-0.9",
+            "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["switches"] > 0
+    r = run("host/calibrate.py", "--sim", "--plant", "zoo:5", "--budget", "40", "--holdout", "0", "--quiet", "--json",
+            "--out", str(tmp_path / "lut.bin"))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["experiments"] == 40
+    header = (tmp_path / "lut.csv").read_text().splitlines()[0:12]
+    assert any("zoo:5" in line for line in header), header

@@ -13,6 +13,7 @@ from shared.inverse_plus import SUPPLY
 from shared.lut import Lut
 from sim import metrics, signals
 from sim.plant import Plant
+from sim.plugin import make_plant
 from tests.targets import ROOT
 
 
@@ -44,7 +45,7 @@ def landing_error_kpa(blob, opts, p0, err):
 
 
 def test_supply_compensation_lands_charges_closer_on_a_weak_supply(nominal_blob):
-    cases = ((30, 6), (40, 6), (45, 8))
+    cases = ((20, 12), (30, 12), (40, 14))  # past the 20 ms pulse's change, where the fast plan starts
     without = [landing_error_kpa(nominal_blob, 0, p0, e) for p0, e in cases]
     with_comp = [landing_error_kpa(nominal_blob, SUPPLY, p0, e) for p0, e in cases]
     assert sum(with_comp) < 0.6 * sum(without), (with_comp, without)
@@ -157,15 +158,20 @@ def test_best_plans_picks_the_largest_gain_the_openings_and_the_ss_bound_allow()
         "5->10 kPa in two, at 0.2 / 0.25 s; 10->5 kPa in two, at 0.35 / 0.1 s; 5->8 kPa at 0.98x"
 
 
+def slow_wall():
+    # the plans for large steps were searched for the slow wall, where one pulse overshoots
+    return make_plant(None, "slow-wall-0.9")
+
+
 def test_a_two_pulse_plan_of_a_large_step_settles_on_the_target():
     from sim import oracle, step_search
-    plant = Plant(0.9)
+    plant = slow_wall()
     plant.reset(5.0)
     single, shorter, split = step_search.step_plans(plant, 41.0, 5.0, 5.0, (0.9,), (0.35,), (0.75,))
     assert single[1:3] == (0, 0) and split[0] == int(single[0] * 0.35) and split[1] == 750 and split[3]
     assert shorter[:3] == (round(single[0] * 0.9), 0, 0) and shorter[4] < single[4]  # less overshoot ...
     assert shorter[5] > 10 * single[5]  # ... and it settles short of the target
-    sim = Plant(0.9)
+    sim = slow_wall()
     sim.reset(5.0)
     for k in range(split[0] + split[1] + split[2]):
         sim.step(1e-3, k < split[0] or k >= split[0] + split[1], False)
@@ -188,7 +194,7 @@ def test_descend_finds_the_integer_minimum_and_least_keeps_the_best_within_each_
 
 def test_a_free_plan_beats_one_pulse_and_none_beats_the_floor():
     from sim import oracle, step_search
-    plant = Plant(0.9)
+    plant = slow_wall()
     plant.reset(5.0)
     charge, ticks = oracle.best_pulse(plant, 23.0, 5.0)
     one, x1 = step_search.free_plan(plant, 23.0, 2.0, charge, ticks, 1)
@@ -204,4 +210,4 @@ def test_step_search_cli_rejects_an_orifice_without_a_plant_file():
     out = subprocess.run([sys.executable, "-m", "sim.step_search", "--orifice", "0.7"], cwd=ROOT,
                          capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
-        "error: orifice_mm=0.7 has no plant file; choose one of 0.35, 0.6, 0.9"]
+        "error: orifice_mm=0.7 has no paper plant file; choose one of 0.35, 0.6, 0.9"]

@@ -1,0 +1,189 @@
+"""Score the controllers across both zoos: plants (``zoo:N`` and the built-in ones) and references.
+
+    python -m sim.zoo --plants 20 --signals 2 [--controllers hysteresis,inverse,...] [--json] [--plot FILE.png]
+
+Every plant gets its own fast-plan table (``sim.evaluate.calibrated_lut``, cached in
+results/cache), and every controller runs on every (plant, reference). The references are the
+paper's three signals and ``--signals`` seeds of each zoo kind (``zoo:steps:S``, ``zoo:grasp:S``,
+``zoo:creep:S``, ``zoo:chirp:S``). For each controller it reports, as median, 90th percentile and
+worst over the pairs: the RMSE over the oracle's (where the oracle is defined: step references
+whose every hold lasts at least ``ORACLE_MIN_HOLD_S``), over inverse's, and over the better of
+inverse's and hysteresis'; and the valve openings over the oracle's. Each run's metrics are cached,
+keyed by its names and the code of shared/, sim/ and host/.
+"""
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from sim.cache import ROOT, cached
+from sim.plugin import PlantSpecError, die, make_plant
+
+BUILTIN_PLANTS = ("paper-0.35", "paper-0.6", "paper-0.9", "slow-wall-0.6", "slow-wall-0.9")
+PAPER_SIGNALS = ("large-step", "small-step", "dynamic")
+KINDS = ("steps", "grasp", "creep", "chirp")
+CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "oracle")
+ORACLE_MIN_HOLD_S = 0.5  # one pulse a step is the limit only where a step has time to settle
+CODE = tuple(str(p.relative_to(ROOT)) for d in ("shared", "sim", "host") for p in sorted((ROOT / d).glob("*.py"))
+             ) + tuple(str(p.relative_to(ROOT)) for p in sorted((ROOT / "sim/plants").glob("*.toml")))
+
+
+def plant_list(n, builtin=BUILTIN_PLANTS, first=0):
+    return list(builtin) + [f"zoo:{k}" for k in range(first, first + n)]
+
+
+def signal_list(m, first=1):
+    return list(PAPER_SIGNALS) + [f"zoo:{kind}:{s}" for kind in KINDS for s in range(first, first + m)]
+
+
+def oracle_defined(signal_name):
+    from sim import signals
+
+    sig = signals.get(signal_name)
+    return sig.is_step and min(b - a for a, b, _ in sig.steps) >= ORACLE_MIN_HOLD_S
+
+
+def _calibrate(plant):
+    from sim.evaluate import calibrated_lut
+
+    calibrated_lut(None, plant, None)
+    return plant
+
+
+def _run(job):
+    plant, signal, controller = job
+
+    def compute():
+        from sim.evaluate import evaluate
+
+        res, _ = evaluate(controller, signal, None, plant)
+        return json.dumps({k: res[k] for k in ("rmse_kpa", "ss_rmse_kpa", "switches")}).encode()
+
+    return job, json.loads(cached("zoo-run", "json", CODE, [plant, signal, controller], compute))
+
+
+def run_all(plants, sigs, controllers, workers=2, progress=print):
+    """{(plant, signal, controller): metrics} for every pair the controllers are defined on."""
+    jobs = [(p, s, c) for p in plants for s in sigs for c in controllers if c != "oracle" or oracle_defined(s)]
+    out = {}
+    with ProcessPoolExecutor(workers) as pool:
+        for k, plant in enumerate(pool.map(_calibrate, plants), 1):
+            progress(f"[calibrate {k}/{len(plants)}] {plant}: table ready")
+        for k, (job, res) in enumerate(pool.map(_run, jobs), 1):
+            out[job] = res
+            if k % 25 == 0 or k == len(jobs):
+                progress(f"[run {k}/{len(jobs)}] {job[0]} {job[1]} {job[2]}: RMSE {res['rmse_kpa']:.2f} kPa")
+    return out
+
+
+def _stats(values):
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    if not len(v):
+        return None
+    return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)), "worst": float(v.max()), "n": len(v)}
+
+
+def ratios(results, controllers):
+    """Per controller, the lists of per-pair ratios the report summarises."""
+    pairs = sorted({(p, s) for p, s, _ in results})
+    out = {}
+    for c in controllers:
+        r = {"rmse/oracle": [], "rmse/inverse": [], "rmse/best(inverse,hysteresis)": [], "openings/oracle": []}
+        for p, s in pairs:
+            me = results.get((p, s, c))
+            if me is None:
+                continue
+            ora, inv, hyst = (results.get((p, s, k)) for k in ("oracle", "inverse", "hysteresis"))
+            if ora:
+                r["rmse/oracle"].append(me["rmse_kpa"] / ora["rmse_kpa"])
+                r["openings/oracle"].append(me["switches"] / max(1, ora["switches"]))
+            if inv:
+                r["rmse/inverse"].append(me["rmse_kpa"] / inv["rmse_kpa"])
+            if inv and hyst:
+                r["rmse/best(inverse,hysteresis)"].append(me["rmse_kpa"] / min(inv["rmse_kpa"], hyst["rmse_kpa"]))
+        out[c] = r
+    return out
+
+
+def summarise(results, controllers):
+    return {c: {k: _stats(v) for k, v in r.items()} for c, r in ratios(results, controllers).items()}
+
+
+def table(summary):
+    lines = ["| controller | RMSE / oracle | RMSE / inverse | RMSE / best of inverse and hysteresis | openings / oracle |",
+             "|---|---|---|---|---|"]
+
+    def cell(s):
+        return "-" if s is None else f"{s['median']:.2f} / {s['p90']:.2f} / {s['worst']:.2f} (n={s['n']})"
+
+    for c, s in summary.items():
+        lines.append(f"| {c} | {cell(s['rmse/oracle'])} | {cell(s['rmse/inverse'])} | "
+                     f"{cell(s['rmse/best(inverse,hysteresis)'])} | {cell(s['openings/oracle'])} |")
+    lines.append("")
+    lines.append("Each cell: median / 90th percentile / worst over the (plant, reference) pairs, and how many.")
+    return lines
+
+
+def plot(results, controllers, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = ratios(results, controllers)
+    keys = ("rmse/oracle", "rmse/best(inverse,hysteresis)", "openings/oracle")
+    fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 4))
+    for ax, key in zip(axes, keys):
+        data = [r[c][key] or [float("nan")] for c in controllers]
+        ax.boxplot(data, whis=(0, 100))
+        ax.set_xticks(range(1, len(controllers) + 1), controllers, rotation=20, fontsize=8)
+        ax.axhline(1.0, color="k", lw=0.6, ls="--")
+        ax.set_yscale("log")
+        ax.set_title(key, fontsize=10)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Across the plant and reference zoos (whiskers: best and worst)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m sim.zoo", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--plants", type=int, default=20, help="zoo members zoo:0 .. zoo:N-1, besides the built-in plants")
+    ap.add_argument("--builtin", default=",".join(BUILTIN_PLANTS), help="built-in plants besides the zoo's "
+                    "(comma-separated; '' for none)")
+    ap.add_argument("--signals", type=int, default=2, help="seeds of each zoo reference kind, besides the paper's")
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS),
+                    help=f"comma-separated, of {', '.join(CONTROLLERS)} and pid-pwm")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", action="store_true", help="print one JSON object: the summary and every run")
+    ap.add_argument("--plot", metavar="FILE.png", help="draw the ratios' distributions")
+    a = ap.parse_args(argv)
+    controllers = [c.strip() for c in a.controllers.split(",") if c.strip()]
+    bad = [c for c in controllers if c not in CONTROLLERS + ("pid-pwm",)]
+    if bad or a.plants < 0 or a.signals < 0:
+        die(f"--controllers {bad[0]!r}: unknown" if bad else "--plants and --signals must be >= 0")
+    log = (lambda m: None) if a.json else (lambda m: print(m, file=sys.stderr, flush=True))
+    try:
+        builtin = [b.strip() for b in a.builtin.split(",") if b.strip()]
+        for b in builtin:
+            make_plant(None, b)  # an unknown name fails here, in one line
+        results = run_all(plant_list(a.plants, builtin), signal_list(a.signals), controllers, a.workers, log)
+    except PlantSpecError as e:
+        die(str(e))
+    summary = summarise(results, controllers)
+    if a.plot:
+        plot(results, controllers, a.plot)
+    if a.json:
+        print(json.dumps({"summary": summary, "runs": [{"plant": p, "signal": s, "controller": c, **m}
+                                                       for (p, s, c), m in sorted(results.items())]}))
+    else:
+        print("\n".join(table(summary)))
+
+
+if __name__ == "__main__":
+    main()

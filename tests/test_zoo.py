@@ -1,0 +1,99 @@
+"""The reference zoo (sim.signals) and the score across both zoos (sim.zoo)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sim import signals, zoo
+from tests.conftest import ROOT
+
+
+def run(*args, timeout=900):
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_zoo_references_keep_their_ranges(seed):
+    steps = signals.get(f"zoo:steps:{seed}")
+    assert steps.is_step and steps.duration_s >= 40
+    assert all(5 <= ref <= 50 for _, _, ref in steps.steps)
+    holds = [b - a for a, b, _ in steps.steps]
+    assert min(holds) >= 0.5 - 1e-9 and max(holds) <= 5 + 1e-9
+
+    grasp = signals.get(f"zoo:grasp:{seed}")
+    rows = [b - a for a, b, _ in grasp.steps]
+    assert min(rows) >= 0.001 - 1e-9  # a ramp's staircase rows are 1-20 ms, a CSV's resolution
+    assert sum(1 for r in rows if r <= 0.02 + 1e-9) > 20  # and there are ramps
+    assert max(ref for _, _, ref in grasp.steps) >= 15
+
+    creep = signals.get(f"zoo:creep:{seed}")
+    moves = [abs(b[2] - a[2]) for a, b in zip(creep.steps, creep.steps[1:])]
+    assert max(moves) <= 3 + 1e-9 and all(5 <= ref <= 52 for _, _, ref in creep.steps)
+
+    chirp = signals.get(f"zoo:chirp:{seed}")
+    values = [chirp(0.01 * k) for k in range(int(chirp.duration_s * 100))]
+    assert not chirp.is_step and 5 <= min(values) < max(values) <= 55
+
+
+def test_zoo_references_are_seeded():
+    a, b = signals.get("zoo:grasp:3"), signals.get("zoo:grasp:3")
+    assert a.steps == b.steps and a.steps != signals.get("zoo:grasp:4").steps
+
+
+def test_a_zoo_reference_as_csv_runs_like_the_named_one(tmp_path):
+    path = tmp_path / "g.csv"
+    r = run("-m", "sim.signals", "zoo:grasp:3", "--csv", str(path))
+    assert r.returncode == 0, r.stderr
+    flat = [x for step in signals.get("zoo:grasp:3").steps for x in step]
+    assert [x for step in signals.from_csv(path).steps for x in step] == pytest.approx(flat, abs=1e-4)
+    named = run("-m", "sim.evaluate", "--controller", "hysteresis", "--signal", "zoo:grasp:3", "--json")
+    from_file = run("-m", "sim.evaluate", "--controller", "hysteresis", "--signal", str(path), "--json")
+    assert named.returncode == 0 and from_file.returncode == 0, named.stderr + from_file.stderr
+    assert json.loads(named.stdout)["rmse_kpa"] == pytest.approx(json.loads(from_file.stdout)["rmse_kpa"], rel=1e-3)
+
+
+@pytest.mark.parametrize("name", ["zoo:wobble:1", "zoo:steps", "zoo:steps:x"])
+def test_a_bad_zoo_reference_is_a_one_line_error(name):
+    r = run("-m", "sim.evaluate", "--controller", "hysteresis", "--signal", name)
+    assert r.returncode == 2 and "zoo:KIND:SEED" in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_ratios_by_hand():
+    res = {("p", "s", "oracle"): {"rmse_kpa": 1.0, "switches": 10},
+           ("p", "s", "inverse"): {"rmse_kpa": 2.0, "switches": 12},
+           ("p", "s", "hysteresis"): {"rmse_kpa": 4.0, "switches": 30},
+           ("p", "c", "inverse"): {"rmse_kpa": 3.0, "switches": 100},
+           ("p", "c", "hysteresis"): {"rmse_kpa": 1.5, "switches": 50}}
+    s = zoo.summarise(res, ["hysteresis"])["hysteresis"]
+    assert s["rmse/oracle"] == {"median": 4.0, "p90": 4.0, "worst": 4.0, "n": 1}
+    assert s["openings/oracle"]["median"] == 3.0
+    assert s["rmse/inverse"]["n"] == 2 and s["rmse/inverse"]["worst"] == 2.0
+    assert s["rmse/best(inverse,hysteresis)"]["median"] == pytest.approx((2.0 + 1.0) / 2)
+
+
+def test_the_oracle_is_defined_where_every_step_can_settle():
+    assert zoo.oracle_defined("zoo:steps:1") and zoo.oracle_defined("small-step")
+    assert not zoo.oracle_defined("zoo:grasp:1") and not zoo.oracle_defined("zoo:chirp:1")
+
+
+def test_zoo_command_scores_a_small_zoo(tmp_path):
+    png = tmp_path / "zoo.png"
+    r = run("-m", "sim.zoo", "--plants", "1", "--builtin", "", "--signals", "1", "--controllers",
+            "hysteresis,inverse,oracle", "--json", "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    runs = {(x["plant"], x["signal"], x["controller"]) for x in out["runs"]}
+    assert ("zoo:0", "zoo:chirp:1", "inverse") in runs and ("zoo:0", "zoo:steps:1", "oracle") in runs
+    assert ("zoo:0", "zoo:chirp:1", "oracle") not in runs
+    assert out["summary"]["inverse"]["rmse/oracle"]["n"] == 3  # large-step, small-step, zoo:steps:1
+    assert out["summary"]["inverse"]["rmse/inverse"]["median"] == 1.0
+    assert png.stat().st_size > 10000
+
+
+def test_zoo_command_rejects_bad_input():
+    r = run("-m", "sim.zoo", "--controllers", "hysteresis,magic")
+    assert r.returncode == 2 and "magic" in r.stderr and r.stderr.count("\n") == 1
+    r = run("-m", "sim.zoo", "--builtin", "paper-0.7")
+    assert r.returncode == 2 and "built-in names" in r.stderr and r.stderr.count("\n") == 1

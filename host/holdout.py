@@ -26,13 +26,18 @@ def predicted_dp(lut, p_pa, valve, on_us, e_max=60000):
     return sign * hi
 
 
-def run(rig, lut, n, seed=0, t_min_us=20000, progress=None, t_max_us=None):
+SHORT_US = 20000  # the paper's shortest on-time; below it, whole ms (what a 1 ms loop realizes)
+
+
+def run(rig, lut, n, seed=0, t_min_us=SHORT_US, progress=None, t_max_us=None, short_share=0.25):
     """Fire n random pulses (seeded); return a list of (sample, predicted_pa, error_pa).
 
     progress(done, n, rig_s), when given, follows the pulses and the rig time they take.
 
     On-times are uniform from t_min_us to what the table says reaches 55 kPa up or 90 % of the
-    way down, capped at t_max_us when given (to compare tables on a common range)."""
+    way down, capped at t_max_us when given (to compare tables on a common range).  A share of
+    them (short_share) are whole-ms pulses shorter than that, from the shortest the table knows
+    at that pressure: the valve's partial openings, where the change rises fastest."""
     rng = random.Random(seed)
     out = []
     rig_s = 0.0
@@ -46,6 +51,13 @@ def run(rig, lut, n, seed=0, t_min_us=20000, progress=None, t_max_us=None):
         if t_reach <= t_min_us:
             continue
         on_us = int(rng.uniform(t_min_us, t_reach))
+        if rng.random() < short_share:
+            sign = 1 if valve == CHARGE else -1
+            shortest = lut.on_time_us(int(p0), sign * max(1, lut.resolution_pa(int(p0), sign)))
+            ms = -(-shortest // 1000)
+            if not 0 < ms < t_min_us // 1000:
+                continue
+            on_us = 1000 * rng.randint(ms, t_min_us // 1000 - 1)
         s = rig.experiment(valve, on_us, int(p0))
         rig_s += s.rig_ms / 1000.0
         out += judge(lut, [s])

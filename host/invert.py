@@ -165,16 +165,17 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
         raise InversionError(f"{'charge' if valve == CHARGE else 'discharge'} valve: fewer than 2 on-times measured")
     errors = errors_pa(e_axis)
     ne = len(errors)
-    t_min = times[0]
-    cells = np.full((grid.shape[0], ne), t_min)
+    cells = np.full((grid.shape[0], ne), times[0])
     dead = np.full(grid.shape[0], float(UNREACHABLE_PA))
     forward = np.full_like(grid, np.nan)
     known = np.zeros(grid.shape[0], bool)
     for g in range(grid.shape[0]):
         ok = ~np.isnan(grid[g])
-        if ok.sum() < 2 or not ok[0]:
+        if ok.sum() < 2:
             continue
         known[g] = True
+        # A row's shortest on-time is its own: the plan tries pulses below the shortest that
+        # moves the pressure at one pressure only, and measures short rungs at every other row.
         t, d = times[ok], pava(grid[g, ok], weights[g, ok])
         forward[g, ok] = d
         if d[-1] <= max(d[0], 0.0) + 200.0:
@@ -193,7 +194,7 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
         half = min(np.searchsorted(t, t[-1] / 2), len(t) - 2)
         if d[-1] - d[half] < SATURATED_PA:
             cells[g] = np.minimum(cells[g], t[np.argmax(d >= d[-1] - SATURATED_PA)])
-        cells[g] = np.maximum(cells[g], t_min)
+        cells[g] = np.maximum(cells[g], t[0])
     if not known.any() or np.all(dead >= UNREACHABLE_PA):
         raise InversionError(f"{'charge' if valve == CHARGE else 'discharge'} valve: the settled pressure does not "
                              "grow with on-time anywhere (is the supply off, or is there a leak?)")

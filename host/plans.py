@@ -19,6 +19,13 @@ fine: the ladder's geometric rungs at the paper's pressures, then its refinement
 the pressures between, so a budget that runs out leaves gaps between measured cells, not whole
 regions unmeasured (when this order came in, at 250 experiments, 0.9 mm: held-out p95 0.74 kPa,
 against 4.3 filling all of a pressure's rungs first).
+
+Below the paper's 20 ms the fast plan measures the valve as it is: it first finds, for each valve,
+the shortest whole-millisecond pulse that changes the settled pressure at all (bisection on the
+rig, from wherever the chain is), then adds short rungs from there (every millisecond over the
+first few, where a valve that opens partly makes its change rise fastest, and one between those
+and 20 ms), measured at every other paper pressure. The table's dead zone is then the valve's
+true smallest change, not the 20 ms pulse's.
 """
 
 import math
@@ -39,8 +46,13 @@ REFINE_AT_PA = 25000
 EDGE_PA = 3000  # samples started this close to the range's edge compare as started there
 CAP_US = 6000000  # the firmware's default maximum on-time
 # Experiments of a fast sweep: held-out median at 0.9 mm 0.064 -> 0.060 kPa from 500 (the cells
-# between the paper's pressures were still filling), at 10.7x less rig time than the paper's.
-FAST_BUDGET = 520
+# between the paper's pressures were still filling), at 10.7x less rig time than the paper's;
+# plus about 70 for the short pulses (a search of about 5 a valve, 4 rungs at 7 pressures).
+FAST_BUDGET = 590
+SHORT_MOVE_PA = 100  # a settled change this large is the valve's (the sensor's noise is ~20 Pa rms)
+SHORT_STEP_US = 1000  # short on-times are whole ms: what a loop on a 1 ms tick realizes
+SHORT_RUNGS_MS = (0, 1, 2, 4)  # past the shortest pulse that moves the pressure
+SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::2]  # 0, 5, 15, ... 55 kPa
 
 
 @dataclass(frozen=True)
@@ -93,6 +105,27 @@ class FastPlan:
         self.bins = FINE_PRESSURES_PA
 
     # -- derived state, recomputed from the samples every time -------------------------------
+    def _shortest(self, samples, valve):
+        """(found, on_us): the shortest whole-ms pulse below the base that moves the settled
+        pressure, or (False, the next on-time to try): bisection over the samples so far."""
+        moved = {}
+        for s in _own(samples, valve):
+            if s.on_us < self.base[0]:
+                moved[s.on_us] = moved.get(s.on_us, False) or abs(s.dp_pa) > SHORT_MOVE_PA
+        lo = max([t for t, m in moved.items() if not m], default=0)
+        hi = min([t for t, m in moved.items() if m and t > lo], default=self.base[0])
+        if hi - lo <= SHORT_STEP_US:
+            return True, hi
+        return False, (lo + hi) // 2 // SHORT_STEP_US * SHORT_STEP_US
+
+    def _short_rungs(self, samples, valve):
+        found, t = self._shortest(samples, valve)
+        if not found:
+            return []
+        rungs = sorted({t + k * SHORT_STEP_US for k in SHORT_RUNGS_MS}
+                       | {int(round(math.sqrt((t + SHORT_RUNGS_MS[-1] * SHORT_STEP_US) * self.base[0]), -3))})
+        return [r for r in rungs if r < self.base[0]]
+
     def _ladder(self, samples, valve):
         """On-times for a valve: the reach (below), plus midpoints where dP jumps most.
 
@@ -130,7 +163,7 @@ class FastPlan:
                     break
                 mid = shorter
             ladder.insert(i + 1, mid)
-        return ladder
+        return self._short_rungs(samples, valve) + ladder
 
     def _reach(self, samples, own, valve):
         """The geometric base, extended beyond the nominal valve maximum while the longest rung
@@ -165,6 +198,8 @@ class FastPlan:
         Between measured on-times it interpolates in log on-time; beyond the longest it grows
         as on_us**0.6 (filling slows as the pressures meet); below the shortest, linearly."""
         own = _own(samples, valve)
+        if on_us >= self.base[0]:  # the short pulses say nothing of long ones
+            own = [s for s in own if s.on_us >= self.base[0]]
         if not own:
             return None
         near = [s for s in own if abs(s.p_before_pa - p_pa) <= 7500] or own
@@ -200,6 +235,8 @@ class FastPlan:
         for valve in (CHARGE, DISCHARGE):
             for t in self._ladder(samples, valve):
                 for b, centre in enumerate(self.bins):
+                    if t < self.base[0] and centre not in SHORT_PRESSURES_PA:
+                        continue  # short pulses change little with pressure: every other paper row
                     if (valve, t, b) not in filled and self._feasible(samples, valve, t, centre):
                         cells.append((valve, t, b))
         return cells
@@ -219,6 +256,13 @@ class FastPlan:
         # gaps between measured cells, not whole regions unmeasured.
         reaches = {v: self._reach(samples, _own(samples, v), v) for v in (CHARGE, DISCHARGE)}
         longest = {(v, reaches[v][-1], self._bin(_edge(v))) for v in (CHARGE, DISCHARGE)}
+        if not any(c in longest for c in cells):
+            # Then the shortest pulse that moves each valve, found from wherever the chain is (a
+            # discharge needs something to vent).
+            for valve in (CHARGE, DISCHARGE):
+                found, t = self._shortest(samples, valve)
+                if not found and (valve == CHARGE or p > 10000):
+                    return Request(valve, t)
         paper = [c for c in cells if self.bins[c[2]] in PAPER_PRESSURES_PA]
         cells = ([c for c in cells if c in longest] or [c for c in paper if c[1] in reaches[c[0]]] or paper
                  or cells)

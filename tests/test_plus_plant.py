@@ -29,7 +29,8 @@ def nominal_blob():
 
 
 def landing_error_kpa(blob, opts, p0, err):
-    # One pulse from a settled p0 on a plant whose supply fell to 70 kPa; |settled - target|.
+    # One pulse from a settled p0 on a plant whose supply fell to 70 kPa; |settled - target|, taken
+    # before anything fires again (a table that resolves small errors tops up what is left).
     plant = Plant(0.9, supply_kpa=70)
     plant.reset(p0)
     ctl = make("inverse-plus", config({"plus_opts": opts, "max_pa": 110000}), Lut(bytearray(blob)))
@@ -37,15 +38,18 @@ def landing_error_kpa(blob, opts, p0, err):
     for k in range(4000):
         ctl.supply_pa = int(plant.sensed_supply_kpa * 1000)
         bits = ctl.update(now, int(sensed * 1000), int((p0 + err) * 1000))
+        if ctl.pulses > 1:
+            break
+        landed = plant.true_kpa
         sensed = plant.step(1e-3, bits == 1, bits == 2)
         now += 1000
         if k == 300:
             assert ctl.pulses == 1
-    return abs(plant.true_kpa - (p0 + err))
+    return abs(landed - (p0 + err))
 
 
 def test_supply_compensation_lands_charges_closer_on_a_weak_supply(nominal_blob):
-    cases = ((20, 12), (30, 12), (40, 14))  # past the 20 ms pulse's change, where the fast plan starts
+    cases = ((30, 6), (40, 6), (45, 8))
     without = [landing_error_kpa(nominal_blob, 0, p0, e) for p0, e in cases]
     with_comp = [landing_error_kpa(nominal_blob, SUPPLY, p0, e) for p0, e in cases]
     assert sum(with_comp) < 0.6 * sum(without), (with_comp, without)

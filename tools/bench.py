@@ -190,7 +190,7 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
         # Half drawn over each plan's range, with different seeds: where both tables reach the
         # cap, the same seed would draw the same pulses twice.
         pulses = [x[0] for plan, seed in (("paper", 7), ("fast", 8))
-                  for x in ho.run(SimRig(d), first[plan], holdout, seed, t_max_us=cap)]
+                  for x in ho.run(SimRig(d), first[plan], holdout, seed, t_max_us=cap, short_share=0)]
         figs = {j: ho.summary_kpa(ho.judge(luts[j], pulses)) for j in jobs if j[0] == d}
         paper_s = statistics.median(res[(d, "paper", k)]["rig_time_s"] for k in SEEDS)
         for plan in ("paper", "fast"):

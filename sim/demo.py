@@ -118,7 +118,8 @@ def fmt(x, nd=2):
 
 def write_table(results, board):
     lines = ["# Results: our simulator against the paper's Table II", "",
-             "Made by `make demo` (`python -m sim.demo`). Plant: `sim/plant.py` with `sim/plants/paper-*.toml`; "
+             "Made by `make demo` (`python -m sim.demo`). Plant: the default, `sim/plant.py` with "
+             "`sim/plants/paper-*.toml` (docs/plants.md); "
              "1 ms plant tick and sensing; metrics as DESIGN.md defines them (RMSE and SS RMSE in kPa, switches = "
              "valve openings). Paper figures in brackets.", ""]
     for d in ORIFICES:
@@ -155,16 +156,14 @@ def write_table(results, board):
         lines.append(f"- {d} mm: large-step {ratio(d, 'large-step', 'inverse', 'oracle'):.2f}, "
                      f"small-step {ratio(d, 'small-step', 'inverse', 'oracle'):.2f}")
     lines += dead_zone_section(results)
-    lines += ["", "## Why a ratio misses", "",
-              "On the large steps every one-pulse-per-step controller, the oracle included, pays for the wall's "
-              "relaxation: to rise 10-90 % in 0.19 s (the paper's figure) with the mid-range compliance that makes "
-              "2-5 kPa steps reachable at 0.9 mm, the wall must lag the gas, so a big pulse first drives the "
-              "pressure towards the supply and it then relaxes for about a second. The inverse controller lands "
-              "where the oracle does (its ratio to the oracle is the figure above), and its steady state matches "
-              "the paper's; hysteresis, which closes at the first crossing and re-fires as the pressure relaxes "
-              "away, spends less time far above the target, so its RMSE is lower even though its steady state is "
-              "worse. The paper's plant evidently relaxed less. Small steps and the chirp, where the pulses are "
-              "short, show the paper's advantage.", ""]
+    lines += ["", "## The plant behind these figures", "",
+              "The default plant (`paper-D`, docs/plants.md) is fitted to the paper's open-loop facts and to its "
+              "hysteresis rows only (results/PLANT.md puts them side by side); every inverse figure above is a "
+              "prediction. A claim that fails here fails on that plant, with the fast plan's table (which measures "
+              "pulses below 20 ms, where the valve opens partly). On the slow-wall variant (`slow-wall-D`), whose "
+              "wall relaxes for about 3 s, one pulse a step overshoots while the wall expands and hysteresis keeps "
+              "the lower large-step RMSE (docs/controllers.md); `python -m sim.zoo` scores the controllers across "
+              "plants nobody tuned to (BENCHMARKS.md).", ""]
     if board:
         lines += ["## The virtual board (calibrated over serial)", ""]
         if "error" in board:
@@ -201,15 +200,19 @@ def dead_zone_section(results):
         prev = ref
     floor = (sq / len(sig.steps)) ** 0.5
     big, small = (results[(0.9, s, "inverse")]["ss_rmse_kpa"] for s in ("large-step", "small-step"))
-    return ["", "## Steady state at 0.9 mm, and the dead zone", "",
-            f"Inverse SS RMSE: large-step {big:.2f} kPa (paper 1.85), small-step {small:.2f} kPa (paper 0.98). "
-            f"The table's dead-zone curve (the smallest change its shortest pulse, 20 ms, makes) rules out "
-            f"{len(missed)} of the small-step signal's {len(sig.steps)} steps ({', '.join(missed)} kPa): no pulse "
-            f"the table knows makes a change that small, so the controller rightly leaves them. Left alone they "
-            f"give an SS RMSE of {floor:.2f} kPa against the measured {small:.2f}: "
-            + ("the dead zone explains all of it. " if floor >= 0.95 * small else
-               "the rest is relaxation still under way in the second half of a 2 s segment. ")
-            + "The oracle, which may open for less than 20 ms, reaches them.", ""]
+    head = f"Inverse SS RMSE: large-step {big:.2f} kPa (paper 1.85), small-step {small:.2f} kPa (paper 0.98). "
+    if not missed:
+        why = ("The table's dead zone (the smallest change its shortest pulse makes, measured below 20 ms) is "
+               f"smaller than every step of the small-step signal, so it reaches all {len(sig.steps)}; what is left "
+               "is where its pulses land (the table's accuracy, and a loop that times pulses to the millisecond).")
+    else:
+        why = (f"The table's dead zone (the smallest change its shortest pulse makes) rules out {len(missed)} of the "
+               f"small-step signal's {len(sig.steps)} steps ({', '.join(missed)} kPa): no pulse the table knows makes "
+               f"a change that small, so the controller rightly leaves them. Left alone they give an SS RMSE of "
+               f"{floor:.2f} kPa against the measured {small:.2f}: "
+               + ("the dead zone explains all of it." if floor >= 0.95 * small else
+                  "the rest is where the other pulses land."))
+    return ["", "## Steady state at 0.9 mm, and the dead zone", "", head + why, ""]
 
 
 def plot_responses(runs):

@@ -9,7 +9,7 @@ paper's three signals and ``--signals`` seeds of each zoo kind (``zoo:steps:S``,
 worst over the pairs: the RMSE over the oracle's (where the oracle is defined: step references
 whose every hold lasts at least ``ORACLE_MIN_HOLD_S``), over inverse's, and over the better of
 inverse's and hysteresis'; and the valve openings over the oracle's. Each run's metrics are cached,
-keyed by its names and the code of shared/, sim/ and host/.
+keyed by its names and the code and plant files it comes from (``CODE``).
 """
 
 import argparse
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.cache import ROOT, cached
+from sim.cache import ROOT, cached, plant_files
 from sim.plugin import PlantSpecError, die, make_plant
 
 BUILTIN_PLANTS = ("paper-0.35", "paper-0.6", "paper-0.9", "slow-wall-0.6", "slow-wall-0.9")
@@ -28,8 +28,10 @@ PAPER_SIGNALS = ("large-step", "small-step", "dynamic")
 KINDS = ("steps", "grasp", "creep", "chirp")
 CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "oracle")
 ORACLE_MIN_HOLD_S = 0.5  # one pulse a step is the limit only where a step has time to settle
-CODE = tuple(str(p.relative_to(ROOT)) for d in ("shared", "sim", "host") for p in sorted((ROOT / d).glob("*.py"))
-             ) + tuple(str(p.relative_to(ROOT)) for p in sorted((ROOT / "sim/plants").glob("*.toml")))
+# What a run's metrics come from: the controllers, the loop, the plants, the calibration, the signals.
+CODE = tuple(str(p.relative_to(ROOT)) for p in sorted((ROOT / "shared").glob("*.py"))) + tuple(
+    f"sim/{m}.py" for m in ("loop", "evaluate", "oracle", "metrics", "signals", "pidpwm", "tune")) + tuple(
+    f"host/{m}.py" for m in ("plans", "invert", "rig")) + tuple(plant_files())
 
 
 def plant_list(n, builtin=BUILTIN_PLANTS, first=0):
@@ -128,6 +130,76 @@ def table(summary):
     return lines
 
 
+def _kind(signal):
+    """"step" (the oracle's references), "chirp" (continuous ones), or the zoo kind / paper name."""
+    if signal in ("large-step", "zoo:steps") or signal.startswith("zoo:steps:"):
+        return "step"
+    if signal == "dynamic" or signal.startswith("zoo:chirp:"):
+        return "chirp"
+    return signal.split(":")[1] if signal.startswith("zoo:") else signal
+
+
+def goals(results, c="inverse-plus"):
+    """The goals of the zoo issue for controller c: (goal, figure, holds, where it fails)."""
+    pairs = sorted({(p, s) for p, s, _ in results})
+
+    def get(p, s, k):
+        return results.get((p, s, k))
+
+    rows = []
+    best, over_inv = [], []
+    for p, s in pairs:
+        me, inv, hyst = get(p, s, c), get(p, s, "inverse"), get(p, s, "hysteresis")
+        if me and inv and hyst:
+            best.append((me["rmse_kpa"] <= min(inv["rmse_kpa"], hyst["rmse_kpa"]) * 1.0001, p, s))
+            over_inv.append((me["rmse_kpa"] / inv["rmse_kpa"], p, s))
+    if best:
+        share = sum(b for b, _, _ in best) / len(best)
+        rows.append((f"{c} RMSE <= min(inverse, hysteresis) on >= 90 % of pairs", f"{100 * share:.0f} %",
+                     share >= 0.9, [f"{p} {s}" for b, p, s in best if not b]))
+        worst = max(over_inv)
+        rows.append((f"{c} RMSE never above 1.1x inverse's", f"worst {worst[0]:.2f} ({worst[1]} {worst[2]})",
+                     worst[0] <= 1.1, [f"{p} {s}" for r, p, s in over_inv if r > 1.1]))
+    steps = [(get(p, s, c), get(p, s, "oracle"), p, s) for p, s in pairs if _kind(s) in ("step", "small-step")]
+    steps = [x for x in steps if x[0] and x[1]]
+    if steps:
+        r = [(m["rmse_kpa"] / o["rmse_kpa"], p, s) for m, o, p, s in steps]
+        med = float(np.median([x for x, _, _ in r]))
+        worst = max(r)
+        opens = float(np.median([m["switches"] / max(1, o["switches"]) for m, o, _, _ in steps]))
+        rows.append((f"step references: {c} RMSE <= 1.15x the oracle's in the median", f"{med:.2f}", med <= 1.15, []))
+        rows.append((f"step references: {c} RMSE <= 1.5x the oracle's in the worst case",
+                     f"{worst[0]:.2f} ({worst[1]} {worst[2]})", worst[0] <= 1.5,
+                     [f"{p} {s}" for x, p, s in r if x > 1.5]))
+        rows.append((f"step references: {c} openings <= 1.2x the oracle's in the median", f"{opens:.2f}",
+                     opens <= 1.2, []))
+    small = [(get(p, "small-step", c), get(p, "small-step", "oracle"), p) for p in sorted({p for p, _ in pairs})]
+    small = [x for x in small if x[0] and x[1]]
+    if small:
+        med = float(np.median([m["ss_rmse_kpa"] / o["ss_rmse_kpa"] for m, o, _ in small]))
+        rows.append((f"small steps: {c} SS RMSE <= 2x the oracle's in the median", f"{med:.2f}", med <= 2.0, []))
+    chirps = [(get(p, s, c), get(p, s, "inverse"), get(p, s, "hysteresis"), p, s)
+              for p, s in pairs if _kind(s) == "chirp"]
+    chirps = [x for x in chirps if all(x[:3])]
+    if chirps:
+        fail = [f"{p} {s}" for m, i, h, p, s in chirps
+                if m["rmse_kpa"] > min(i["rmse_kpa"], h["rmse_kpa"]) * 1.0001 or m["switches"] > 2 * h["switches"]]
+        rows.append((f"chirps: {c} RMSE <= min(inverse, hysteresis) with openings <= 2x hysteresis'",
+                     f"{len(chirps) - len(fail)} of {len(chirps)}", not fail, fail))
+    return rows
+
+
+def report(results, controllers):
+    """The summary table, then the goals for inverse-plus with the pairs where each fails."""
+    lines = table(summarise(results, controllers))
+    if "inverse-plus" in controllers:
+        lines += ["", "| goal (inverse-plus) | figure | holds | pairs where it fails |", "|---|---|---|---|"]
+        for goal, fig, ok, fails in goals(results):
+            shown = ", ".join(fails[:8]) + (f" and {len(fails) - 8} more" if len(fails) > 8 else "")
+            lines.append(f"| {goal} | {fig} | {'yes' if ok else 'no'} | {shown} |")
+    return lines
+
+
 def plot(results, controllers, path):
     import matplotlib
 
@@ -182,7 +254,7 @@ def main(argv=None):
         print(json.dumps({"summary": summary, "runs": [{"plant": p, "signal": s, "controller": c, **m}
                                                        for (p, s, c), m in sorted(results.items())]}))
     else:
-        print("\n".join(table(summary)))
+        print("\n".join(report(results, controllers)))
 
 
 if __name__ == "__main__":

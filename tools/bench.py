@@ -23,6 +23,7 @@ from host.toolchain import find  # noqa: E402
 from sim.plant import Plant  # noqa: E402
 
 REPEATS = 5
+ZOO_PLANTS, ZOO_SIGNALS = 20, 2  # the zoo's seeds: members zoo:0 .. zoo:19, references seeds 1 and 2
 
 
 def median_time(fn, repeats=REPEATS):
@@ -34,9 +35,11 @@ def median_time(fn, repeats=REPEATS):
     return statistics.median(times)
 
 
-def plant_speed(orifice, sim_s=20.0, dt=1e-3):
+def plant_speed(name, sim_s=20.0, dt=1e-3):
     """Simulated seconds per wall second for the plant alone, 1 ms tick, a pulse pattern."""
-    plant = Plant(orifice)
+    from sim.plugin import make_plant
+
+    plant = make_plant(None, name)
     n = int(sim_s / dt)
 
     def run():
@@ -231,6 +234,20 @@ def firmware_section():
             f"| pulse timing error (actual - requested) for 20, 37, 100, 250 ms | {v['pulse_error_us']} us |", ""]
 
 
+def zoo_section():
+    """Every controller on every (plant, reference) of both zoos, on the seeds fixed here."""
+    from sim import zoo
+
+    plants, sigs = zoo.plant_list(ZOO_PLANTS), zoo.signal_list(ZOO_SIGNALS)
+    results = zoo.run_all(plants, sigs, zoo.CONTROLLERS, progress=lambda m: print(m, flush=True))
+    zoo.plot(results, zoo.CONTROLLERS, ROOT / "results/zoo.png")
+    body = zoo.report(results, zoo.CONTROLLERS)
+    return ["## Across the zoos (python -m sim.zoo)", "",
+            f"Command: `python -m sim.zoo --plants {ZOO_PLANTS} --signals {ZOO_SIGNALS}`. Plants: "
+            f"{', '.join(plants[:len(zoo.BUILTIN_PLANTS)])} and zoo:0 .. zoo:{ZOO_PLANTS - 1}, each with its own "
+            f"fast-plan table; references: {', '.join(sigs)}. Plot: results/zoo.png.", ""] + body + [""]
+
+
 def plus_section():
     """inverse-plus against the paper's controllers, ablation and drift (also results/PLUS.md)."""
     from sim import plus_report
@@ -258,9 +275,13 @@ def main():
         "|---|---|---|",
     ]
     for d in (0.35, 0.6, 0.9):
-        speed = plant_speed(d)
+        speed = plant_speed(f"paper-{d}")
         lines.append(f"| paper-{d} | {speed:.0f}x real time | >= 100x |")
         print(lines[-1], flush=True)
+    zoo_speeds = sorted((plant_speed(f"zoo:{n}", sim_s=5.0), n) for n in range(ZOO_PLANTS))
+    lines.append(f"| zoo:0 .. zoo:{ZOO_PLANTS - 1}, the slowest (zoo:{zoo_speeds[0][1]}) | {zoo_speeds[0][0]:.0f}x real "
+                 f"time (median {statistics.median(v for v, _ in zoo_speeds):.0f}x) | >= 100x |")
+    print(lines[-1], flush=True)
     lines.append("")
     lines += core_section()
     print("\n".join(lines[-12:]), flush=True)
@@ -269,6 +290,7 @@ def main():
     print("\n".join(lines[-8:]), flush=True)
     if not args.quick:
         lines += plans_section()
+        lines += zoo_section()
     lines += plus_section()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")

@@ -251,12 +251,9 @@ def plus_step():
     from sim import plus_report
 
     say("[4/5] inverse-plus: comparison, ablation and drift (sim.plus_report) ...")
-    done = [0]
 
     def progress(msg):
-        done[0] += msg.startswith("[")  # the job lines
-        if msg.startswith("[") and done[0] % 20 == 0:
-            say(f"      {msg.split(']')[0]}]")
+        say(f"      {msg}")  # every job, numbered, as step 3 prints its loops
 
     lines = plus_report.write(plus_report.run_all(progress), RESULTS / "PLUS.md")
     goals = [ln for ln in lines if ln.endswith("| yes |") or ln.endswith("| no |")]

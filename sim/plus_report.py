@@ -244,7 +244,9 @@ def report(out, seeds=()):
         figures["opt" + tag] = jump_bound(figures["bound" + tag])
         figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
         p, h, inv = (get_("main", o, "large-step", c) for c in ("inverse-plus", "hysteresis", "inverse"))
-        extra = int(1.2 * get_("main", o, "large-step", "oracle")["switches"] + 1e-9) - p["switches"]
+        # the openings the switch goal leaves other plans (none once inverse-plus has used them)
+        extra = min(ANY_EXTRA, max(0, int(1.2 * get_("main", o, "large-step", "oracle")["switches"] + 1e-9)
+                                   - p["switches"]))
         plans = get_("plans", o, "large-step", "oracle", 0)["steps"]
         ss_bound = min(inv["ss_rmse_kpa"], h["ss_rmse_kpa"])
         pick = lambda bound: best_plans(plans, p["rmse_kpa"], p["ss_rmse_kpa"], large, extra, bound)  # noqa: E731
@@ -260,7 +262,7 @@ def report(out, seeds=()):
              f"hysteresis' RMSE takes {need} ({need / n_orc[o]:.1f}x the oracle's)." if need else
              f"even {n_orc[o] + ANY_EXTRA} openings leave {least[o][-1]:.2f} kPa, above hysteresis'."))
         figures.update({k + tag: v for k, v in (
-            ("extra", extra), ("ssb", ss_bound), ("best", best), ("bss", bss), ("plan", describe_plans(chosen, large)),
+            ("n_p_ls", p["switches"]), ("extra", extra), ("ssb", ss_bound), ("best", best), ("bss", bss), ("plan", describe_plans(chosen, large)),
             ("free", free), ("fss", fss), ("hy", h["rmse_kpa"]), ("n_hy", h["switches"]),
             ("verdict", "so the goals conflict" if best > h["rmse_kpa"] else "so the goals need not conflict"),
             ("fverdict", "above hysteresis' error: no such plan meets the goal, whatever its SS error"
@@ -281,110 +283,34 @@ def report(out, seeds=()):
     return lines + ["", FINDINGS.format(**figures)]
 
 
-FINDINGS = """## What the figures say: why the misses miss, and what each refinement does
+FINDINGS = """## What the figures say
 
-- **Large steps: RMSE below hysteresis with at most 1.2x the oracle's switches.** To settle
-  45 kPa higher the wall must take in more air than the unexpanded actuator holds even at the
-  supply pressure, so any pulse that lands there in one opening keeps the valve open while the
-  wall expands, and the pressure runs up towards the supply first (overshoot 46 kPa at 0.6 mm,
-  55 kPa at 0.9 mm: the oracle's own figures). Hysteresis has lower RMSE because it closes at the
-  first crossing and feeds the wall in several openings. inverse-plus keeps the one-pulse-per-step
-  economy and lands where the oracle does (RMSE within 1.1x the oracle, SS RMSE like the oracle).
-  The switch goal leaves {extra6} openings over at 0.6 mm and {extra9} at 0.9 mm. The report
-  searches what other plans could buy, each carried out perfectly. For every step, from the
-  oracle's state at its start (a plan's effect on where the next step starts is left out), it tries the best single pulse made 0.5-1.2x as long (14 lengths,
-  still one opening) and 25 two-pulse plans: a first pulse of 0.2-0.8 of the single best one,
-  then, 0.1-1 s later, the pulse that settles exactly on the target, found by bisection on the
-  plant. It then picks the best plan for every step at once, with at most that many second
-  pulses (exactly: per count of second pulses, every choice that no other beats on both squared
-  errors is carried from step to step). A shorter pulse lowers the RMSE but settles short of the
-  target; one a little short can lower the SS error of a step whose second half is still
-  relaxing towards the target; and a second pulse is itself still relaxing in the step's second
-  half, so most splits raise the SS RMSE. A wider search, with the SS error left aside (the table
-  above), gives each step plans of one to three openings, every pulse length and wait found by
-  coordinate descent on the plant from a few starts, and spends the added openings where they
-  gain most (exactly, per count; a step not yet searched stands in with its floor, the valve held
-  open until the target is first reached and the pressure then held there). Being a local
-  search, it shows what plans reach, not that none reaches further.
-  - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa), the RMSE falls only to
-    {best6:.2f} kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}. Letting the SS
-    RMSE rise as it may, the best is {free6:.2f} kPa (SS {fss6:.2f}), {fverdict6}. {any6} (The paper's
-    Table II has inverse above hysteresis here too: 6.30 against 6.14 kPa.)
-  - **0.9 mm:** keeping the SS RMSE within its bound ({ssb9:.3f} kPa), {best9:.2f} kPa against
-    hysteresis' {hy9:.2f} ({n_hy9} openings), {verdict9}, but only at the bound's edge (SS RMSE
-    {bss9:.3f}). The plan: {plan9}. Letting the SS RMSE rise, {free9:.2f} kPa (SS {fss9:.2f}). {any9}
-  - inverse-plus keeps one pulse per step. At 0.9 mm, {room9} The splits tried in inverse-plus
-    did worse: a top-up aimed by the table from where the first pulse will settle (even taken
-    exactly from the plant), 0.7-1.5 s after it, lands 0.4-2.7 kPa short. The pressure still
-    stands above that settled value, and the pulse then does less than the table's pulse from
-    there. And an online controller would have to know which {extra9} of the ten steps deserve the
-    spare openings (here the largest rises), and cut single pulses a few percent short for an SS
-    window that only the metric defines.
-- **Dynamic: RMSE below inverse with at most 2x hysteresis' switches.** Both hold. The chirp
-  moves the reference 4950 kPa in all (55 cycles of +-22.5 kPa), and any on-off controller
-  zigzags around it. Counted as instant jumps, even openings sized optimally along the chirp (in
-  proportion to the cube root of its slope) leave {opt6:.2f} kPa at 0.6 mm's {bound6} openings
-  and {opt9:.2f} kPa at 0.9 mm's {bound9}, above inverse's {inv6:.2f} and {inv9:.2f}. An earlier
-  inverse-plus fired table pulses aimed ahead of the reference, with a least dwell between them,
-  and stayed near that curve (1.51 kPa with 770 openings at 0.6 mm, 2.04 with 795 at 0.9 mm),
-  missing one goal at each orifice. But an opening is no instant jump: the valve moves the
-  pressure only a few times faster than the chirp (at 0.6 mm, from rest at 27.5 kPa,
-  {up6:.0f} kPa/s charging and {down6:.0f} kPa/s venting, against the chirp's 141 kPa/s peak),
-  so an opening that sweeps the error across a band J while the reference runs on covers
-  J v / (v - s) of its travel. With the plant's valve rates that bound is {ramp6:.2f} kPa at
-  {bound6} openings (0.6 mm) and {ramp9:.2f} kPa at {bound9} (0.9 mm). TRACK now works so: every
-  tick it holds the pressure in a band around where the reference will be once the valve has
-  moved, opening at one edge and closing at the other: {p6:.2f} kPa with {n_p6} openings at
-  0.6 mm, {p9:.2f} with {n_p9} at 0.9 mm (inverse: {n_inv6} and {n_inv9} openings). Where the
-  reference slows towards a crest or a trough, the closing edge is no further than a quarter band
-  past that extreme: the reference comes back from it, and a pressure half a band past the
-  reference there stayed on one side of it through the whole turn (the chirp spends a quarter
-  of its time within half a band of a crest or trough at 0.6 mm, over a third at 0.9 mm).
-  Measured with the band at 69/32: half a band past the reference wherever it turns, 1.16 kPa
-  with 783 openings at 0.6 mm and 2.13 with 571 at 0.9 mm; at most a quarter band past the
-  extreme, 1.12 with 769 and 2.04 with 576; at most the extreme itself, 1.15 with 787 and 2.05
-  with 573. The band, 70/32 of the table's mean shortest charge change, balances the two
-  orifices' margins: at 67/32 the 0.6 mm run opened 793 times (bound 794), at 74/32 the 0.9 mm
-  RMSE was 2.16 (bound 2.14; measured on these tables).
-  Without ECONOMY the band is 48/32 (the ablation rows): {e6:.2f} / {e9:.2f} kPa at
-  0.6 / 0.9 mm with {n_e6} / {n_e9} openings. Where accuracy matters more than valve life,
-  switch ECONOMY off.
-- **A step just inside the dead zone.** On the stiffer wall at 0.9 mm each step lands a little
-  high, so the next 5 kPa step up at 45-55 kPa asks for 4.4-4.6 kPa, just under the charge dead
-  zone there (the shortest pulse makes 4.7-5.1 kPa). Left alone, those errors put the drift case
-  over its bound (figures in this bullet were measured on an earlier table, when the rule was
-  added: 3.13 kPa SS RMSE against 2.80). With ECONOMY a step whose error is within an eighth of
-  the dead zone fires the shortest pulse, which lands within that eighth; errors further inside
-  still open nothing. Firing from three quarters of the dead zone instead lowered the 0.6 mm
-  small-step SS RMSE (0.61 kPa) but raised its RMSE above inverse's (2.68 against 2.64): each
-  2 kPa step at 10-12 kPa then fires, and so does the step back. Adaptation does not learn from
-  changes within twice the dead zone, so it cannot move this decision.
-- **Adaptation** learns from every clean pulse. A wall relaxes for seconds and the next step
-  usually comes first, so a pulse's settled end is extrapolated 1 s after it (Aitken's
-  delta-squared over three block means 0.2 s apart, within 0.1 kPa of the end on this plant) when
-  it has not settled by then: about one observation per 2 s step. The drift tables show it
-  bringing the stiffer wall at 0.6 mm back to the nominal SS RMSE (adaptation off stays over the
-  10 % bound); elsewhere the nominal table is already as good as these signals allow, and
-  adaptation keeps it there. Pulses whose change is within twice the dead zone do not adapt: their
-  change is the valve's opening, and learning from it moved every longer cell of the row.
-- **Supply compensation** lands single charges closer on a weak supply (tests/test_plus_plant.py:
-  at 70 kPa, 6-8 kPa charges from 30, 40 and 45 kPa land 1.6, 2.3, 2.6 kPa off without it and
-  0.4, 1.0, 0.1 kPa with it); in the small-step drift runs it is worth little either way (its
-  column), since there the SS RMSE is set by the steps below the dead zone and by relaxation.
-- **Residual correction** looks once per pulse, as soon as its end is known (extrapolated or
-  settled), and aims from that end rather than from the reading still on its way. On the
-  signals above the remaining errors are then inside the table's resolution, where it correctly
-  does nothing (its ablation rows equal the all-on rows). Played 3 times, the small steps
-  drop from 55 to 10 kPa twice. At 0.6 mm that discharge is still open when the step to 12 kPa
-  comes 2 s later, and the charge fired then, into a wall still rebounding, lands 6 kPa high;
-  residual correction takes that back, and its own discharge, into the same rebound, lands
-  2 kPa short. The drift tables' column shows the balance: with it, SS RMSE {r_wall6:.2f}
-  against {r_wall_off6:.2f} kPa without on the stiffer wall at 0.6 mm ({r_wall9:.2f} against
-  {r_wall_off9:.2f} at 0.9 mm), and {r_nom6:.2f} against {r_nom_off6:.2f} on the nominal plant
-  ({r_nom9:.2f} against {r_nom_off9:.2f}). At rest it still follows a reference that
-  creeps too slowly to be a step and tops up a leak (tests/core/test_plus.py); looking again
-  and again instead chased the relaxation's tail with pulses whose own relaxation outlasted the
-  step.
+Every figure here is measured on the default plant; the goals above are checked as they stand,
+and the misses are misses (the zoo issue judges inverse-plus across plants: BENCHMARKS.md,
+"Across the zoos"). What issue #7 found on the first default plant, whose wall relaxes for about
+3 s, holds of that plant, now `slow-wall-D`: docs/controllers.md, "On a slow wall".
+
+- **Large steps, against hysteresis within 1.2x the oracle's openings.** inverse-plus opens
+  {n_p_ls6} times at 0.6 mm and {n_p_ls9} at 0.9 mm, which leaves {extra6} and
+  {extra9} openings for other plans (the oracle opens once a step). Searched on the plant (per step: the single pulse 0.5-1.2x as
+  long, or two pulses; the exact best choice across steps):
+  - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa) the least RMSE is {best6:.2f}
+    kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}; with the SS RMSE free,
+    {free6:.2f} kPa (SS {fss6:.2f}), {fverdict6}. {any6}
+  - **0.9 mm:** within the SS bound ({ssb9:.3f} kPa), {best9:.2f} kPa against hysteresis'
+    {hy9:.2f} ({n_hy9} openings), {verdict9}; the plan: {plan9}. With the SS RMSE free,
+    {free9:.2f} kPa (SS {fss9:.2f}). {any9} At 0.9 mm, {room9}
+- **Dynamic, against inverse within 2x hysteresis' openings.** Openings sized optimally along the
+  chirp, as instant jumps, leave {opt6:.2f} kPa at 0.6 mm's {bound6} openings and {opt9:.2f} at
+  0.9 mm's {bound9}; as ramps at the plant's valve rates ({up6:.0f} kPa/s charging and
+  {down6:.0f} kPa/s venting at 27.5 kPa, 0.6 mm), {ramp6:.2f} and {ramp9:.2f}. inverse-plus:
+  {p6:.2f} kPa with {n_p6} openings at 0.6 mm, {p9:.2f} with {n_p9} at 0.9 mm (inverse: {inv6:.2f}
+  with {n_inv6}, {inv9:.2f} with {n_inv9}); without ECONOMY {e6:.2f} / {e9:.2f} kPa with {n_e6} /
+  {n_e9} openings.
+- **Residual correction in the drift cases** (small-step x3): SS RMSE {r_nom6:.2f} with it and
+  {r_nom_off6:.2f} without on the nominal plant at 0.6 mm ({r_nom9:.2f} and {r_nom_off9:.2f} at
+  0.9 mm), {r_wall6:.2f} and {r_wall_off6:.2f} on the stiffer wall ({r_wall9:.2f} and
+  {r_wall_off9:.2f}).
 """
 
 

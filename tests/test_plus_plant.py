@@ -110,9 +110,9 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     out[plus_report.key(("main", 0.9, "dynamic", "hysteresis", plus_report.ALL, None))]["switches"] = 4
     text = "\n".join(plus_report.report(out))
     assert "| 0.9 mm dynamic: switches <= 2x hysteresis | 10.00 | 8.00 | no |" in text
-    assert "(the ablation rows): 1.00 / 1.00 kPa" in text  # the ablation's figures reach the findings
-    assert "1.00 kPa, against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
-    assert "the best is 1.00 kPa (SS 0.50), below hysteresis' error" in text
+    assert "without ECONOMY 1.00 / 1.00 kPa with 10 /" in text  # the ablation's figures reach the findings
+    assert "kPa, against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
+    assert "1.00 kPa (SS 0.50), below hysteresis' error" in text
     assert "| oracle's + 2 | 12: 2.10 | 12: 2.10 |" in text
     assert "12 openings reach 2.10 kPa; hysteresis' RMSE takes 13 (1.3x the oracle's)." in text
     out[plus_report.key(("any", 0.6, "large-step", "oracle", 0, None))]["least"] = [2.5] * 7

@@ -24,7 +24,7 @@ Below the paper's 20 ms the fast plan measures the valve as it is: it first find
 the shortest whole-millisecond pulse that changes the settled pressure at all (bisection on the
 rig, from wherever the chain is), then adds short rungs from there (every millisecond over the
 first few, where a valve that opens partly makes its change rise fastest, and one between those
-and 20 ms), measured at every other paper pressure. The table's dead zone is then the valve's
+and 20 ms), measured at every third paper pressure. The table's dead zone is then the valve's
 true smallest change, not the 20 ms pulse's.
 """
 
@@ -45,14 +45,16 @@ RANGE_PA = (0, 55000)
 REFINE_AT_PA = 25000
 EDGE_PA = 3000  # samples started this close to the range's edge compare as started there
 CAP_US = 6000000  # the firmware's default maximum on-time
-# Experiments of a fast sweep: held-out median at 0.9 mm 0.064 -> 0.060 kPa from 500 (the cells
-# between the paper's pressures were still filling), at 10.7x less rig time than the paper's;
-# plus about 70 for the short pulses (a search of about 5 a valve, 4 rungs at 7 pressures).
-FAST_BUDGET = 590
+# Experiments of a fast sweep, the short pulses' included (a search of about 5 a valve, 5 rungs at
+# 5 pressures): at 590 the default plant's 0.6 mm sweep took 8.6x less rig time than the paper's,
+# short of the 10x goal; at 510, 10.1x at 0.6 mm and 11.5x at 0.9 mm (seed 1), held-out median /
+# p95 0.048 / 0.33 kPa and 0.063 / 0.33 kPa with a quarter of the pulses short; 500 for a margin
+# (BENCHMARKS.md has the medians over seeds).
+FAST_BUDGET = 500
 SHORT_MOVE_PA = 100  # a settled change this large is the valve's (the sensor's noise is ~20 Pa rms)
 SHORT_STEP_US = 1000  # short on-times are whole ms: what a loop on a 1 ms tick realizes
 SHORT_RUNGS_MS = (0, 1, 2, 4)  # past the shortest pulse that moves the pressure
-SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::2]  # 0, 5, 15, ... 55 kPa
+SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::3]  # 0, 10, 25, 40, 55 kPa
 
 
 @dataclass(frozen=True)

@@ -132,7 +132,7 @@ def table(summary):
 
 def _kind(signal):
     """"step" (the oracle's references), "chirp" (continuous ones), or the zoo kind / paper name."""
-    if signal in ("large-step", "zoo:steps") or signal.startswith("zoo:steps:"):
+    if signal == "large-step" or signal.startswith("zoo:steps:"):
         return "step"
     if signal == "dynamic" or signal.startswith("zoo:chirp:"):
         return "chirp"

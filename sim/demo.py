@@ -36,18 +36,14 @@ CONTROLLERS = ("hysteresis", "inverse", "pid-pwm", "oracle")
 # long vents (up to 3.2 s at 0.9 mm) are measured only from the top, and held-out p95 was 2-6 kPa.
 BOARD_BUDGET = 200
 
-# The paper's Table II: (RMSE, SS RMSE, switches) per orifice, signal, controller.
-PAPER = {
-    (0.35, "large-step"): {"hysteresis": (14.77, 0.22, 7), "inverse": (14.56, 0.49, 9)},
-    (0.35, "small-step"): {"hysteresis": (1.58, 0.96, 18), "inverse": (1.14, 0.45, 37)},
-    (0.35, "dynamic"): {"hysteresis": (3.17, 0.70, 358), "inverse": (3.45, 1.07, 785)},
-    (0.6, "large-step"): {"hysteresis": (6.14, 0.98, 7), "inverse": (6.30, 1.90, 12)},
-    (0.6, "small-step"): {"hysteresis": (1.36, 1.29, 18), "inverse": (1.01, 0.93, 26)},
-    (0.6, "dynamic"): {"hysteresis": (3.37, 3.41, 211), "inverse": (2.04, 2.12, 670)},
-    (0.9, "large-step"): {"hysteresis": (5.73, 4.20, 6), "inverse": (4.51, 1.85, 9)},
-    (0.9, "small-step"): {"hysteresis": (5.22, 5.21, 7), "inverse": (1.00, 0.98, 26)},
-    (0.9, "dynamic"): {"hysteresis": (7.18, 7.16, 103), "inverse": (3.34, 3.32, 425)},
+# The paper's Table II: (RMSE, SS RMSE, switches) per orifice, signal, controller; the hysteresis
+# rows are sim.plant_report's, which the plant was fitted to.
+PAPER_INVERSE = {
+    (0.35, "large-step"): (14.56, 0.49, 9), (0.35, "small-step"): (1.14, 0.45, 37), (0.35, "dynamic"): (3.45, 1.07, 785),
+    (0.6, "large-step"): (6.30, 1.90, 12), (0.6, "small-step"): (1.01, 0.93, 26), (0.6, "dynamic"): (2.04, 2.12, 670),
+    (0.9, "large-step"): (4.51, 1.85, 9), (0.9, "small-step"): (1.00, 0.98, 26), (0.9, "dynamic"): (3.34, 3.32, 425),
 }
+PAPER = {(d, s): {"hysteresis": plant_report.HYSTERESIS[d][s], "inverse": inv} for (d, s), inv in PAPER_INVERSE.items()}
 
 
 def say(msg):

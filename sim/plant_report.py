@@ -3,8 +3,8 @@
 Open loop (``sim.characterize``): the 10-90 % rise, Table I, the 20 ms pulse from 0 kPa, the
 relaxation and how much of it is left 1 s after the valve closes.  Closed loop: hysteresis with
 the Table I bands on the three test signals, the one controller the paper specifies fully, so
-its Table II rows describe the paper's rig.  ``BOUNDS`` are the facts the default plant must keep
-(tests/test_plant.py checks them on every orifice).
+its Table II rows describe the paper's rig.  ``violations`` lists the bounds a plant breaks; the
+default plant keeps them all (tests/test_plant.py checks every orifice).
 
     python -m sim.plant_report [--out results/PLANT.md]
 """
@@ -13,13 +13,14 @@ import argparse
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from shared.hysteresis import TABLE_I_BANDS_PA
 from sim import characterize as ch
 from sim.plugin import make_plant
 
 ORIFICES = (0.35, 0.6, 0.9)
 FAMILIES = ("paper", "slow-wall")
 SIGNALS = ("large-step", "small-step", "dynamic")
-TABLE_I = {0.35: (1.38, 0.62), 0.6: (7.74, 3.47), 0.9: (14.42, 6.56)}
+TABLE_I = {um / 1000: (infl / 1000, defl / 1000) for um, (infl, defl) in TABLE_I_BANDS_PA.items()}  # kPa
 # Table II, hysteresis rows: (RMSE, SS RMSE, openings) per orifice and signal.
 HYSTERESIS = {
     0.35: {"large-step": (14.77, 0.22, 7), "small-step": (1.58, 0.96, 18), "dynamic": (3.17, 0.70, 358)},

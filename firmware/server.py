@@ -84,7 +84,7 @@ class Server:
         if not hasattr(ch.reference, "ref_pa"):
             raise P.ProtocolError(P.BADARG, "channel %d takes its reference from %s, not serial" % (ch.index, ch.ref_source))
         ch.reference.ref_pa = ref
-        return P.ok("set", (("ch", ch.index), ("ref_pa", ref)))
+        return P.ok("set", (("ch", ch.index), ("ref_pa", ref), ("t_ms", self.now // 1000)))
 
     def cmd_ctrl(self, args):
         ch = self._channel(args[0])

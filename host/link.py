@@ -3,12 +3,17 @@
 ``Link`` opens a port with pyserial (``serial_for_url``, exclusively), checks ``HELLO``, and
 sends one request at a time, waiting for its one reply.  ``SerialRig`` runs calibration
 experiments on a board through it, so host/calibrate.py works the same on a real board, a
-virtual one, or in-process.
+virtual one, or in-process.  host/board.py is the user's API on top of it.
+
+A reply names its request (``OK <kind>``, the kind being the command), so a late reply to an
+earlier request (a HELLO repeated while a slow board booted) is skipped, never taken for the
+answer to the next one.  Telemetry that arrives while a request waits is kept for telemetry().
 """
 
 import errno
 import time
 from binascii import crc32, hexlify
+from collections import deque
 
 import serial
 
@@ -24,11 +29,55 @@ class LinkError(Exception):
 
 
 class BoardError(LinkError):
-    """The board answered ERR."""
+    """The board answered ``ERR <code> <message>``; str() is that line.  Subclasses name the code."""
+
+    code = None
 
     def __init__(self, code, message):
-        super().__init__(f"board refused: {code} {message}")
+        super().__init__(P.err(code, message))
         self.code = code
+        self.message = message
+
+
+class BadCommand(BoardError):
+    """ERR BADCMD: the board does not know the command."""
+
+
+class BadArgument(BoardError):
+    """ERR BADARG: wrong number or form of arguments (the message gives the usage)."""
+
+
+class NoSuchChannel(BoardError):
+    """ERR BADCH: the board has no such channel."""
+
+
+class Busy(BoardError):
+    """ERR BUSY: an experiment is running."""
+
+
+class NoLut(BoardError):
+    """ERR NOLUT: the channel has no valid table for inverse or inverse-plus."""
+
+
+class BoardFault(BoardError):
+    """ERR FAULT: a latched fault refuses the command; clear it first."""
+
+
+class BadUpload(BoardError):
+    """ERR CRC: an uploaded table failed its CRC or is no valid blob; the old table stays."""
+
+
+class LineRefused(BoardError):
+    """ERR TOOLONG or ERR BINARY: the line itself was refused; nothing changed."""
+
+
+ERRORS = {P.BADCMD: BadCommand, P.BADARG: BadArgument, P.BADCH: NoSuchChannel, P.BUSY: Busy, P.NOLUT: NoLut,
+          P.FAULT: BoardFault, P.CRC: BadUpload, P.TOOLONG: LineRefused, P.BINARY: LineRefused}
+
+
+def board_error(code, message):
+    """The exception for one ERR reply: its class says the code."""
+    return ERRORS.get(code, BoardError)(code, message)
 
 
 class Link:
@@ -45,6 +94,7 @@ class Link:
                 raise LinkError(f"cannot open {port}: no such port") from None
             raise LinkError(f"cannot open {port}: {text}") from None
         self.buf = b""
+        self.telemetry_lines = deque(maxlen=4096)  # telemetry seen while a request waited
         self.hello = self._hello(timeout_s)
         proto = int(self.hello.get("proto", "0"))
         if proto not in KNOWN_PROTOCOLS:
@@ -83,26 +133,32 @@ class Link:
             self.ser.write(line.encode() + b"\n")
         except (serial.SerialException, OSError) as e:
             raise LinkError(f"lost the board on {self.port}: {e}") from None
+        cmd = line.split()[0]
         deadline = time.monotonic() + timeout_s
         while True:
             reply = self._line(deadline)
             if reply is None:
-                raise LinkError(f"the board on {self.port} did not answer {line.split()[0]} within {timeout_s:g} s")
-            if not reply or reply.startswith(P.TELEMETRY) or reply.startswith("#") or reply.startswith(">"):
-                continue  # telemetry, boot notes, or REPL echo: not a reply
+                raise LinkError(f"the board on {self.port} did not answer {cmd} within {timeout_s:g} s")
+            if reply.startswith(P.TELEMETRY):
+                self.telemetry_lines.append(reply)
+                continue
+            if not reply or reply.startswith("#") or reply.startswith(">"):
+                continue  # boot notes, or REPL echo: not a reply
             try:
                 ok, kind, fields = P.parse_reply(reply)
             except P.ProtocolError:
                 continue
             if not ok:
-                raise BoardError(kind, fields)
+                raise board_error(kind, fields)
+            if kind != cmd.lower():
+                continue  # a late reply to an earlier request
             return fields
 
     def telemetry(self, timeout_s=1.0):
         """The next telemetry line's fields (None on timeout)."""
         deadline = time.monotonic() + timeout_s
         while True:
-            line = self._line(deadline)
+            line = self.telemetry_lines.popleft() if self.telemetry_lines else self._line(deadline)
             if line is None:
                 return None
             if line.startswith(P.TELEMETRY):

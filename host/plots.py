@@ -1,5 +1,6 @@
-"""Plots of a calibration: the inverse tables as heat maps (like the paper's Fig. 5) and the
-forward dP(t_on) curves.  matplotlib is an optional extra (requirements-plots.txt)."""
+"""Plots of a calibration (the inverse tables as heat maps, like the paper's Fig. 5, and the
+forward dP(t_on) curves) and of a board's telemetry (host.board samples).  matplotlib is an
+optional extra (requirements-plots.txt)."""
 
 from pathlib import Path
 
@@ -83,3 +84,43 @@ def plot_calibration(lut, tables, out_dir, title=""):
     plot_lut(lut, out / "lut.png", title)
     plot_forward(tables, out / "forward.png", title)
     return [out / "lut.png", out / "forward.png"]
+
+
+def draw_samples(axes, samples, phases=()):
+    """Pressure and reference per channel on one axis each, valve openings marked (a charge as
+    ^, a discharge as v, at the pressure where it opened), phases (label, t0_s, t1_s) shaded."""
+    if not samples:
+        return
+    t0 = samples[0].t_s
+    t = np.array([s.t_s for s in samples]) - t0
+    for k, ax in enumerate(axes):
+        ax.clear()
+        p = np.array([s.kpa[k] for s in samples])
+        v = np.array([s.valves[k] for s in samples])
+        ax.plot(t, [s.ref_kpa[k] for s in samples], "k--", lw=1, label="reference")
+        ax.plot(t, p, lw=1.3, label="pressure")
+        opened = np.flatnonzero((v != 0) & (np.concatenate(([0], v[:-1])) != v))
+        for bits, marker, color, name in ((1, "^", "tab:red", "charge"), (2, "v", "tab:blue", "discharge")):
+            at = opened[v[opened] == bits]
+            if len(at):
+                ax.plot(t[at], p[at], marker, color=color, ms=5, ls="none", label=f"{name} opens ({len(at)})")
+        for label, a, b in phases:
+            ax.axvspan(a - t0, b - t0, alpha=0.08, color="tab:green" if label == "hold" else "tab:gray")
+            ax.text((a + b) / 2 - t0, ax.get_ylim()[1], label, ha="center", va="top", fontsize=8)
+        ax.set_ylabel(f"ch{k} kPa")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("board time (s)")
+
+
+def plot_samples(samples, path, title="", phases=()):
+    """A saved plot of board telemetry: one panel per channel (see draw_samples)."""
+    plt = _pyplot()
+    n = len(samples[0].kpa)
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 + 1.8 * n), sharex=True, squeeze=False)
+    draw_samples(list(axes[:, 0]), samples, phases)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,85 @@
+# The firmware's loop tick on a fake machine, for tools/board_cost.py (run by the unix port):
+#     MICROPYPATH=.:.frozen micropython tools/board_tick.py CHANNELS CONTROLLER TICKS
+# Boots 1 channel (analog sensor, the default config) or 4 (I2C sensors: an RP2040 has three ADC
+# inputs), runs TICKS of Board.step on a reference that steps every 500 ms, and prints the wall
+# microseconds per tick, median of 5 blocks.  CONTROLLER "none" runs the same loop without the
+# board (the fake plant alone), the baseline that board_cost.py subtracts.  It also prints how
+# often a tick asks the serial line for input (one select.poll of stdin each on a board).
+
+import sys
+import time
+
+from tests.core.fakes import FakeSerial, World, make_machine, remove_scratch, scratch_store, write_file
+from tests.core.fixtures import synthetic_blob
+
+SENSOR1 = '{"type": "analog", "adc": 0}'
+SENSOR4 = '{"type": "i2c", "address": %d}'
+PINS = ((2, 3), (6, 7), (8, 9), (10, 11))
+
+
+def config(channels, controller):
+    rows = []
+    for k in range(channels):
+        sensor = SENSOR1 if channels == 1 else SENSOR4 % (40 + k)
+        rows.append('{"charge_pin": %d, "discharge_pin": %d, "sensor": %s, "lut": "lut%d.bin", "controller": "%s"}'
+                    % (PINS[k][0], PINS[k][1], sensor, k, controller))
+    return ('{"board": "pico", "limits": {"max_kpa": 102.0, "max_on_ms": 6000}, "watchdog_ms": 0, "channels": [%s]}'
+            % ", ".join(rows))
+
+
+class FakeClock:
+    def __init__(self, world):
+        self.world = world
+
+    def ticks_us(self):
+        return self.world.t
+
+
+class CountingSerial(FakeSerial):
+    polls = 0
+
+    def any(self):
+        self.polls += 1
+        return False
+
+
+def main():
+    channels, controller, ticks = int(sys.argv[1]), sys.argv[2], int(sys.argv[3])
+    world = World(p_pa=20000)
+    board = None
+    if controller != "none":
+        from firmware.app import Board
+
+        store = scratch_store()
+        write_file(store, "config.json", config(channels, controller))
+        blob = synthetic_blob()
+        for k in range(channels):
+            write_file(store, "lut%d.bin" % k, blob)
+        serial = CountingSerial()
+        board = Board(make_machine(world), store, FakeClock(world), serial)
+        if len(board.channels) != channels or board.problems:
+            print("boot_error", board.problems)
+            sys.exit(1)
+    blocks = []
+    per = ticks // 5
+    for b in range(5):
+        t0 = time.ticks_us()
+        for k in range(per):
+            if board is not None:
+                ref = 30000 if (world.t // 500000) % 2 else 15000
+                for ch in board.channels:
+                    ch.reference.ref_pa = ref
+                board.step(world.t)
+            world.advance_ms()
+        blocks.append(time.ticks_diff(time.ticks_us(), t0) / per)
+    if board is not None:
+        for ch in board.channels:
+            if ch.faults:
+                print("fault", ch.index, ch.fault_text())
+                sys.exit(1)
+    print("us_per_tick %.3f" % sorted(blocks)[2])
+    print("polls_per_tick %.3f" % (serial.polls / (5 * per) if board is not None else 0))
+
+
+main()
+remove_scratch()

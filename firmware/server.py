@@ -205,24 +205,32 @@ class Server:
 
     # -- output ----------------------------------------------------------------------------
     def poll(self, now_us):
-        # Called every loop: owed EXP replies and telemetry.
+        # Called every loop: owed EXP replies and telemetry.  Kept small, with the replies built
+        # apart: a MicroPython function whose frame (locals and value stack) exceeds 11 words
+        # takes it from the heap on every call, and this one runs every tick.
         self.now = now_us
         if self.exp_channel >= 0:
-            ch = self.channels[self.exp_channel]
-            if ch.exp_done:
-                ch.exp_done = False
-                self.exp_channel = -1
-                e = ch.experiment
-                self.write(P.ok("exp", (("ch", ch.index), ("before", e.p_before), ("after", e.p_after),
-                                        ("peak", e.p_peak), ("settle_ms", e.settle_us // 1000),
-                                        ("status", e.status), ("rig_ms", e.elapsed_us // 1000))))
-            elif ch.faults & ~8:
-                self.exp_channel = -1
-                self.write(P.err(P.FAULT, "experiment aborted: channel %d fault %s" % (ch.index, ch.fault_text())))
+            self._exp_poll()
         if self.stream_us and ticks_diff(now_us, self.next_stream) >= 0:
             self.next_stream = ticks_add(now_us, self.stream_us)
-            parts = ["t_ms=%d" % (now_us // 1000)]
-            for c in self.channels:
-                parts.append("p%d=%d r%d=%d v%d=%d f%d=%d" % (c.index, c.p_pa, c.index, c.ref_pa, c.index, c.out,
-                                                              c.index, c.faults))
-            self.write(P.TELEMETRY + " ".join(parts))
+            self._telemetry(now_us)
+
+    def _exp_poll(self):
+        ch = self.channels[self.exp_channel]
+        if ch.exp_done:
+            ch.exp_done = False
+            self.exp_channel = -1
+            e = ch.experiment
+            self.write(P.ok("exp", (("ch", ch.index), ("before", e.p_before), ("after", e.p_after),
+                                    ("peak", e.p_peak), ("settle_ms", e.settle_us // 1000),
+                                    ("status", e.status), ("rig_ms", e.elapsed_us // 1000))))
+        elif ch.faults & ~8:
+            self.exp_channel = -1
+            self.write(P.err(P.FAULT, "experiment aborted: channel %d fault %s" % (ch.index, ch.fault_text())))
+
+    def _telemetry(self, now_us):
+        parts = ["t_ms=%d" % (now_us // 1000)]
+        for c in self.channels:
+            parts.append("p%d=%d r%d=%d v%d=%d f%d=%d" % (c.index, c.p_pa, c.index, c.ref_pa, c.index, c.out,
+                                                          c.index, c.faults))
+        self.write(P.TELEMETRY + " ".join(parts))

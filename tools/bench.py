@@ -234,6 +234,20 @@ def firmware_section():
             f"| pulse timing error (actual - requested) for 20, 37, 100, 250 ms | {v['pulse_error_us']} us |", ""]
 
 
+def board_cost_section():
+    """The firmware tick in x86 instructions and the RP2040 estimate (tools/board_cost.py)."""
+    from tools import board_cost
+
+    if not find("micropython"):
+        return ["## The tick on a Pico", "", "(no MicroPython unix port on this platform)", ""]
+    res = board_cost.measure()
+    return ["## The tick on a Pico (tools/board_cost.py)", "",
+            "`python tools/board_cost.py`: `Board.step` on a fake machine under the unix port (1 channel on an analog "
+            "sensor, 4 on I2C sensors; the fake plant's own cost subtracted), x86 instructions from callgrind "
+            f"(a long run less a short one), and the RP2040 estimate: {res['estimate']} (the factor is fitted to "
+            "the rp2 emulator's figures of issue #23; tools/board_cost.py gives them).", ""] + board_cost.table(res) + [""]
+
+
 def zoo_section():
     """Every controller on every (plant, reference) of both zoos, on the seeds fixed here."""
     from sim import zoo
@@ -287,7 +301,8 @@ def main():
     print("\n".join(lines[-12:]), flush=True)
     lines += closed_loop_section()
     lines += firmware_section()
-    print("\n".join(lines[-8:]), flush=True)
+    lines += board_cost_section()
+    print("\n".join(lines[-20:]), flush=True)
     if not args.quick:
         lines += plans_section()
         lines += zoo_section()

@@ -215,7 +215,7 @@ class Board:
         if not 1 <= hz <= 500:
             raise ValueError(f"hz must lie in 1..500, not {hz}")
         self.link.request(P.request("STREAM", hz))
-        self.link.telemetry_lines.clear()  # no sample from an earlier stream
+        self.link.discard_telemetry()  # no sample from an earlier stream
         self.streaming = hz
 
     def _stop_stream(self):

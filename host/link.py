@@ -164,6 +164,10 @@ class Link:
             if line.startswith(P.TELEMETRY):
                 return dict(w.split("=", 1) for w in line[len(P.TELEMETRY):].split() if "=" in w)
 
+    def discard_telemetry(self):
+        """Forget the telemetry kept while requests waited (samples from before now)."""
+        self.telemetry_lines.clear()
+
     def upload_lut(self, channel, blob):
         """Send a LUT blob in CRC-checked chunks; the board verifies and stores it atomically."""
         self.request(P.request("LUT", channel, "BEGIN", len(blob), crc32(blob) & 0xFFFFFFFF))

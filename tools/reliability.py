@@ -66,8 +66,9 @@ def scenario(kind, step=False):
                 break
             t, bits, v = int(f["t_ms"]), int(f["f0"]) & ~8, int(f["v0"])
             if step and t >= STEP_AT_S * 1000 and not stepped:
-                link.request("SET 0 45000")  # telemetry sent meanwhile is skipped: the SET took
-                stepped, t0_ms = True, None  # effect at the latest one row before the next one
+                link.request("SET 0 45000")
+                link.discard_telemetry()  # rows sent meanwhile: the SET took effect at the latest
+                stepped, t0_ms = True, None  # one row before the next one
                 continue
             if stepped and t0_ms is None:
                 t0_ms = t - 2

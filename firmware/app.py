@@ -3,6 +3,7 @@
 #   resolution); the controllers decide at their own 10 ms period; serial bytes are served
 #   between ticks.  Hardware comes from the board profile and the injected machine module.
 
+import gc
 import sys
 
 from firmware import config as C
@@ -243,6 +244,10 @@ class Board:
             self.pump.set(0)
 
     def run(self):
+        # Boot's garbage (the config's parse, the tables' load) collected once: a frame too big
+        # for the C stack comes from the heap on every call, and finding room for it behind
+        # uncollected garbage cost a quarter of a 4-channel tick (tools/board_cost.py).
+        gc.collect()
         t = self.clock.ticks_us()
         try:
             while True:

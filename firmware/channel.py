@@ -153,7 +153,9 @@ class Channel:
         self.experiment.start(now_us, valve, min(on_us, self.cfg["max_on_us"]), target_pa)
 
     def _drive(self, bits):
-        # The interlock at the pins: never both.
+        # The interlock at the pins: never both.  Most ticks change nothing: no pin is touched.
+        if bits == self.out:
+            return
         if bits and bits != self.out:
             self.opened_at = self.now
         if bits == CHARGE:

@@ -8,15 +8,18 @@ reports, per tick: wall-clock microseconds on this machine, x86 instructions exe
 callgrind, where it is installed: the difference of a short and a long run, so boot is not
 counted, less the fake plant's own cost), and an RP2040 estimate from them.
 
-The estimate is instructions x RP2040_NS_PER_INSTRUCTION plus SERIAL_POLL_US per serial poll.
-Both come from the v1.28.0 rp2 port on a cycle-counting RP2040 emulator (issue #23): it measured
-Board.step at 580 / 608 / 639 / 849 us for 1 channel (off / hysteresis / inverse / inverse-plus)
-and 1752 / 1853 / 1992 / 3237 us for 4, and one select.poll of stdin at 59 us.  Less the poll,
-against this script's instruction counts of the same firmware (at commit d23b2f9), that is
-8.3-10.1 ns per x86 instruction; the median, 9.1, is the factor, so the estimate is good to
-about +-10 %.  Without valgrind the estimate is wall-clock x WALL_FACTOR (about 85x on a quiet
-machine at that commit; noisy).  The emulator does not model the flash cache: real silicon is
-likely no faster.
+The estimate is instructions x RP2040_NS_PER_INSTRUCTION, plus SERIAL_POLL_US per serial poll
+and I2C_READ_US per I2C sensor read (a bus transaction, which costs time the instructions do not
+show).  They come from the v1.28.0 rp2 port on a cycle-counting RP2040 emulator (issue #23),
+which measured Board.step of the firmware then (a212edd) at 580 / 608 / 639 / 849 us for 1
+channel on an analog sensor (off / hysteresis / inverse / inverse-plus), 1752 / 1853 / 1992 /
+3237 us for 4, and one select.poll of stdin at 59 us.  This script counted that firmware at
+54697 / 55736 / 58388 / 81902 instructions for 1 channel: less the poll, 9.5-9.9 ns each, and
+the median, 9.75, is the factor (within 2 % on every 1-channel figure).  For 4 channels
+(160320 / 168362 / 178267 / 303048 instructions) the factor leaves 33-56 us per channel
+unexplained; its median, 43 us, is the I2C term, and with it the 4-channel figures are within
+3 %.  Without valgrind the estimate is wall-clock x WALL_FACTOR (about 85x on a quiet machine;
+noisy).  The emulator does not model the flash cache: real silicon is likely no faster.
 """
 
 import argparse
@@ -36,8 +39,9 @@ from host.toolchain import find  # noqa: E402
 
 CONTROLLERS = ("off", "hysteresis", "inverse", "inverse-plus")
 CHANNELS = (1, 4)
-RP2040_NS_PER_INSTRUCTION = 9.1
+RP2040_NS_PER_INSTRUCTION = 9.75
 SERIAL_POLL_US = 59.0
+I2C_READ_US = 43.0
 WALL_FACTOR = 85.0
 GOALS_US = {1: 250.0, 4: 700.0}  # inverse-plus on every channel, within a 1 ms tick with headroom
 
@@ -73,7 +77,7 @@ def measure(ticks=2500, wall_ticks=5000, workers=2):
     wall = {j: _run((j[0], j[1], wall_ticks)) for j in jobs}  # one at a time: wall clock is noisy enough
     with ThreadPoolExecutor(workers) as pool:
         instr = dict(zip(jobs, pool.map(lambda j: instructions_per_tick(j[0], j[1], ticks), jobs))) if callgrind else {}
-    out = {"unix_us": {}, "instructions": {}, "rp2040_us": {}, "polls_per_tick": {}}
+    out = {"unix_us": {}, "instructions": {}, "rp2040_us": {}, "polls_per_tick": {}, "i2c_reads_per_tick": {}}
     for c in CHANNELS:
         key = str(c)
         for name in out:
@@ -82,31 +86,35 @@ def measure(ticks=2500, wall_ticks=5000, workers=2):
         for k in CONTROLLERS:
             us = float(wall[(c, k)]["us_per_tick"]) - base_us
             polls = float(wall[(c, k)]["polls_per_tick"])
+            reads = float(wall[(c, k)]["i2c_reads_per_tick"])
             out["unix_us"][key][k] = round(us, 2)
             out["polls_per_tick"][key][k] = polls
+            out["i2c_reads_per_tick"][key][k] = reads
             if callgrind:
                 n = instr[(c, k)] - instr[(c, "none")]
                 out["instructions"][key][k] = round(n)
-                est = n * RP2040_NS_PER_INSTRUCTION / 1000 + polls * SERIAL_POLL_US
+                est = n * RP2040_NS_PER_INSTRUCTION / 1000 + polls * SERIAL_POLL_US + reads * I2C_READ_US
             else:
                 out["instructions"][key][k] = None
                 est = us * WALL_FACTOR
             out["rp2040_us"][key][k] = round(est)
-    out["estimate"] = (f"instructions x {RP2040_NS_PER_INSTRUCTION} ns + {SERIAL_POLL_US:g} us per serial poll"
+    out["estimate"] = (f"instructions x {RP2040_NS_PER_INSTRUCTION} ns + {SERIAL_POLL_US:g} us per serial poll + "
+                       f"{I2C_READ_US:g} us per I2C read"
                        if callgrind else f"no valgrind: unix-port wall clock x {WALL_FACTOR:g}")
     return out
 
 
 def table(res):
-    lines = ["| channels | controller | unix port, us per tick | x86 instructions per tick | serial polls per tick | "
-             "RP2040 estimate | goal |", "|---|---|---|---|---|---|---|"]
+    lines = ["| channels | controller | unix port, us per tick | x86 instructions per tick | serial polls, I2C reads "
+             "per tick | RP2040 estimate | goal |", "|---|---|---|---|---|---|---|"]
     for c in CHANNELS:
         key = str(c)
         for k in CONTROLLERS:
             n = res["instructions"][key][k]
             goal = f"<= {GOALS_US[c]:.0f} us" if k == "inverse-plus" else ""
             lines.append(f"| {c} | {k} | {res['unix_us'][key][k]:.1f} | {n if n is not None else '-'} | "
-                         f"{res['polls_per_tick'][key][k]:g} | {res['rp2040_us'][key][k]} us | {goal} |")
+                         f"{res['polls_per_tick'][key][k]:g}, {res['i2c_reads_per_tick'][key][k]:g} | {res['rp2040_us'][key][k]} us | "
+                         f"{goal} |")
     return lines
 
 

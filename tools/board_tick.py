@@ -4,12 +4,18 @@
 # inputs), runs TICKS of Board.step on a reference that steps every 500 ms, and prints the wall
 # microseconds per tick, median of 5 blocks.  CONTROLLER "none" runs the same loop without the
 # board (the fake plant alone), the baseline that board_cost.py subtracts.  It also prints how
-# often a tick asks the serial line for input (one select.poll of stdin each on a board).
+# often a tick asks the serial line for input (one select.poll of stdin each on a board) and
+# reads an I2C sensor (a bus transaction each).
+#
+# The machine here is as cheap as the fakes can be: the tank's sensor words are computed once
+# per millisecond, with the plant, so a sensor read costs the firmware one call, as a register
+# read does on a board, and not the fake's arithmetic.
 
+import gc
 import sys
 import time
 
-from tests.core.fakes import FakeSerial, World, make_machine, remove_scratch, scratch_store, write_file
+from tests.core.fakes import FakeSerial, World, remove_scratch, scratch_store, write_file
 from tests.core.fixtures import synthetic_blob
 
 SENSOR1 = '{"type": "analog", "adc": 0}'
@@ -25,6 +31,63 @@ def config(channels, controller):
                     % (PINS[k][0], PINS[k][1], sensor, k, controller))
     return ('{"board": "pico", "limits": {"max_kpa": 102.0, "max_on_ms": 6000}, "watchdog_ms": 0, "channels": [%s]}'
             % ", ".join(rows))
+
+
+class Tank(World):
+    def __init__(self):
+        World.__init__(self, p_pa=20000)
+        self.i2c_reads = 0
+        self.refresh()
+
+    def refresh(self):
+        self.adc = self.counts()
+        self.i2c = self.i2c_word(0)
+
+    def advance_ms(self):
+        World.advance_ms(self)
+        self.refresh()
+
+
+def make_machine(world):
+    class Pin:
+        OUT = 1
+        IN = 0
+        PULL_UP = 1
+
+        def __init__(self, n, mode=0, pull=None, value=None):
+            self.n = n
+
+        def init(self, *args):
+            pass
+
+        def value(self, v=None):
+            if v is None:
+                return world.pins.get(self.n, 1)
+            world.pins[self.n] = v
+
+    class ADC:
+        def __init__(self, pin):
+            pass
+
+        def read_u16(self):
+            return world.adc
+
+    class I2C:
+        def __init__(self, bus, sda=None, scl=None, freq=400000):
+            pass
+
+        def readfrom_into(self, address, buf):
+            world.i2c_reads += 1
+            c = world.i2c
+            buf[0] = (c >> 8) & 0x3F
+            buf[1] = c & 0xFF
+
+    class Machine:
+        pass
+
+    m = Machine()
+    m.Pin, m.ADC, m.I2C = Pin, ADC, I2C
+    return m
 
 
 class FakeClock:
@@ -45,7 +108,7 @@ class CountingSerial(FakeSerial):
 
 def main():
     channels, controller, ticks = int(sys.argv[1]), sys.argv[2], int(sys.argv[3])
-    world = World(p_pa=20000)
+    world = Tank()
     board = None
     if controller != "none":
         from firmware.app import Board
@@ -60,6 +123,7 @@ def main():
         if len(board.channels) != channels or board.problems:
             print("boot_error", board.problems)
             sys.exit(1)
+    gc.collect()  # as Board.run does before its loop
     blocks = []
     per = ticks // 5
     for b in range(5):
@@ -79,6 +143,7 @@ def main():
                 sys.exit(1)
     print("us_per_tick %.3f" % sorted(blocks)[2])
     print("polls_per_tick %.3f" % (serial.polls / (5 * per) if board is not None else 0))
+    print("i2c_reads_per_tick %.3f" % (world.i2c_reads / (5 * per)))
 
 
 main()

@@ -56,7 +56,10 @@ class Stdio:
         self.poller.register(sys.stdin, select.POLLIN)
 
     def any(self):
-        return bool(self.poller.poll(0))
+        # ipoll, not poll: poll builds a list on every call, garbage on every tick
+        for _ in self.poller.ipoll(0):
+            return True
+        return False
 
     def read_byte(self):
         b = self.stdin.read(1)

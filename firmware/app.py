@@ -122,8 +122,9 @@ class Board:
             cfg = dict(ctl)
             cfg["controller"] = c["controller"]
             cfg["plus_opts"] = c["plus_opts"]
-            ch = Channel(k, Valve(profile.pin_out(m, c["charge_pin"])), Valve(profile.pin_out(m, c["discharge_pin"])),
-                         sensor, cfg, lut, lut_error)
+            timer = profile.one_shot(m)  # ends this channel's pulses on time (None: the loop's tick does)
+            ch = Channel(k, Valve(profile.pin_out(m, c["charge_pin"]), timer),
+                         Valve(profile.pin_out(m, c["discharge_pin"]), timer), sensor, cfg, lut, lut_error)
             if ch.set_controller(c["controller"]):
                 self.problems.append("channel %d: controller %s needs a LUT; valves stay closed" % (k, c["controller"]))
             ch.lut_name = c["lut"]

@@ -91,6 +91,15 @@ class Channel:
         self.same_working = 0
         self.last_p = -1
         self.exp_done = False  # an experiment finished and its reply is owed
+        # Valves with a one-shot timer end each timed pulse on it: the pulse timers tell of a
+        # pulse as it starts (shared/pulse.py), and _drive hands its length to the valve.
+        self.timed = charge.one_shot is not None
+        self.hw_valve = 0  # the valve whose timed pulse started this tick, and its length
+        self.hw_us = 0
+        self._hw = self._timed_pulse  # bound once: the pulse timers call it in the tick
+        if self.timed:
+            self.timer.hw = self._hw
+            self.experiment.hw = self._hw
         self.set_controller(cfg.get("controller", "off"))
 
     def set_controller(self, name):
@@ -103,6 +112,8 @@ class Channel:
         self.faults &= ~F_NOLUT
         self.controller_name = name
         self.ctl = make(name, self.cfg, self.lut)
+        if self.timed and hasattr(self.ctl, "timer"):
+            self.ctl.timer.hw = self._hw
         self.mode = CONTROL
         return None
 
@@ -144,7 +155,11 @@ class Channel:
     def start_pulse(self, now_us, valve, on_us):
         self.experiment.abort()
         self.mode = PULSE
-        return self.timer.start(now_us, valve, on_us, 0)
+        on_us = self.timer.start(now_us, valve, on_us, 0)
+        if self.hw_valve:
+            self.now = now_us
+            self._drive_timed(self.hw_valve)  # now, not at the next tick: its end counts from now
+        return on_us
 
     def start_experiment(self, now_us, valve, on_us, target_pa):
         self.timer.abort()
@@ -152,8 +167,17 @@ class Channel:
         self.exp_done = False
         self.experiment.start(now_us, valve, min(on_us, self.cfg["max_on_us"]), target_pa)
 
+    def _timed_pulse(self, valve, on_us):
+        self.hw_valve = valve
+        self.hw_us = on_us
+
     def _drive(self, bits):
         # The interlock at the pins: never both.  Most ticks change nothing: no pin is touched.
+        if self.hw_valve:
+            if bits == self.hw_valve:
+                self._drive_timed(bits)
+                return
+            self.hw_valve = 0  # the safety layer overrode the pulse
         if bits == self.out:
             return
         if bits and bits != self.out:
@@ -168,6 +192,19 @@ class Channel:
             self.charge.set(0)
             self.discharge.set(0)
             bits = CLOSED
+        self.out = bits
+
+    def _drive_timed(self, bits):
+        # This tick's timed pulse: open now, and the valve's timer closes it hw_us from now.
+        self.hw_valve = 0
+        if bits != self.out:
+            self.opened_at = self.now
+        if bits == CHARGE:
+            self.discharge.set(0)
+            self.charge.pulse(self.hw_us)
+        else:
+            self.charge.set(0)
+            self.discharge.pulse(self.hw_us)
         self.out = bits
 
     def _watch(self, now_us, p):

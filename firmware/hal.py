@@ -10,19 +10,34 @@ _REF_DEADBAND = const(192)  # counts of 65535 (0.3 % of the range) an analog ref
 
 
 class Valve:
-    # A MOSFET-driven solenoid: 1 opens.  Starts closed.
-    def __init__(self, pin):
+    # A MOSFET-driven solenoid: 1 opens.  Starts closed.  With a one-shot timer (the channel's,
+    # from the board profile), pulse(on_us) opens it and the timer closes it on_us later.
+    def __init__(self, pin, one_shot=None):
         if hasattr(pin, "init"):
             pin.init(pin.OUT)
         self.pin = pin
+        self.one_shot = one_shot
         self.state = 0
+        self._end = self.end  # bound once: the timer's callback allocates nothing
         pin.value(0)
 
     def set(self, on):
         v = 1 if on else 0
         if v != self.state:
+            if self.one_shot is not None and not v:
+                self.one_shot.cancel()  # a timed pulse closed early (by the loop, a fault, STOP)
             self.state = v
             self.pin.value(v)
+
+    def pulse(self, on_us):
+        self.state = 1
+        self.pin.value(1)
+        self.one_shot.start(on_us, self._end)
+
+    def end(self, timer=None):
+        # The timer's callback (in its interrupt on a board): close, allocating nothing.
+        self.pin.value(0)
+        self.state = 0
 
 
 class AnalogSSC:

@@ -44,6 +44,7 @@ class Experiment:
         self.ring = array.array("i", [0] * WINDOW)  # the settle window, overwritten in place
         self.phase = IDLE
         self.valve = CLOSED  # the valve the current phase holds open
+        self.hw = None  # hw(valve, on_us), told of the timed pulse as it starts (shared/pulse.py)
         self.reset_results()
 
     def reset_results(self):
@@ -75,6 +76,8 @@ class Experiment:
         self._phase(now_us, PULSE)
         self.valve = self.pulse_valve
         self.deadline = ticks_add(now_us, self.on_us)
+        if self.hw is not None:
+            self.hw(self.valve, self.on_us)
 
     def abort(self):
         self.phase = IDLE

@@ -1,7 +1,10 @@
 # Pulse timer: one timed valve pulse, then a settle wait, as a polled state machine.
 #   IDLE --start()--> PULSE (valve open until deadline) --> SETTLE (until deadline) --> IDLE
 # update(now_us) returns the valve bits to drive (CHARGE, DISCHARGE or 0).  Deadlines are
-# ticks_add values compared only with ticks_diff, so tick wrap-around is harmless.
+# ticks_add values compared only with ticks_diff, so tick wrap-around is harmless.  On a board
+# whose valves have one-shot timers, hw(valve, on_us) is told of every pulse as it starts, so
+# the timer ends it on time whatever the loop does (firmware/channel.py); the loop's own end,
+# at the first tick past the deadline, then finds the valve already closed.
 
 from shared.compat import const, ticks_add, ticks_diff
 from shared.valves import CHARGE, DISCHARGE
@@ -20,6 +23,7 @@ class PulseTimer:
         self.settle_us = 0
         self.started = 0  # tick the current pulse began
         self.on_us = 0  # length of the current (or last) pulse, after the cap
+        self.hw = None  # hw(valve, on_us), told of each pulse as it starts, or None
 
     def start(self, now_us, valve, on_us, settle_us):
         # Begin a pulse now; replaces whatever was running.  Returns the capped on-time.
@@ -34,6 +38,8 @@ class PulseTimer:
         self.deadline = ticks_add(now_us, on_us)
         self.settle_us = settle_us
         self.state = PULSE
+        if self.hw is not None:
+            self.hw(valve, on_us)
         return on_us
 
     def abort(self):

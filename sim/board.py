@@ -45,6 +45,7 @@ REP = struct.Struct("<11HI")
 NAK = 0xFFFF
 I2C_BASE = 0x28
 TRACE = bool(os.environ.get("PNEU_VBOARD_TRACE"))  # log everything the board prints to stderr
+EDGES = os.environ.get("PNEU_VBOARD_EDGES")  # append "t_us pin_bits" here whenever a pin changes
 
 
 def adc_u16(kpa, range_kpa=103.421):
@@ -202,7 +203,9 @@ class VirtualBoard:
     # -- the plants --------------------------------------------------------------------------
     def _advance(self, t_us, pins, last_t):
         """Step every plant from the process's last time to t_us with the pins as given."""
-        steps = max(0, (t_us - last_t) // 1000) if last_t is not None else 0
+        # The plant steps a millisecond each time the clock crosses one: a one-shot timer splits
+        # a sleep at its microsecond, and the parts must not lose the millisecond between them.
+        steps = max(0, t_us // 1000 - last_t // 1000) if last_t is not None else 0
         w = self.wiring
         chans = w.channels[: len(self.plants)]
         f = self.fault
@@ -269,13 +272,18 @@ class VirtualBoard:
             out = os.open(ipc / "from_plant", os.O_WRONLY)
         except OSError:
             return
-        last_t = None
+        last_t, last_pins = None, 0
         try:
             while not self.stopped and generation == self.generation:
                 req = _read_exact(inp, REQ.size)
                 if req is None:
                     break
                 t_us, pins = REQ.unpack(req)
+                if EDGES and pins != last_pins and last_t is not None:
+                    # a request's pins are those held since the last one: they changed then
+                    with open(EDGES, "a") as f:
+                        f.write(f"{last_t} {pins}\n")
+                    last_pins = pins
                 if t_us < 0:
                     self.reset_reason = "reset requested by the firmware"
                     break

@@ -19,7 +19,13 @@ PINS = tuple(p for p in range(40) if p not in (6, 7, 8, 9, 10, 11, 20, 24, 28, 2
 ADC_PINS = {0: 36, 3: 39, 4: 32, 5: 33, 6: 34, 7: 35}
 I2C_BUSES = {0: (21, 22), 1: (13, 15)}
 
-pin_out, pin_in, _adc, i2c = make(ADC_PINS, I2C_BUSES)
+pin_out, pin_in, _adc, i2c, _ = make(ADC_PINS, I2C_BUSES)
+
+
+def one_shot(machine):
+    # The ESP32's timers are four hardware ones, not enough for every channel and the guard:
+    # its pulses end on the loop's tick.
+    return None
 
 
 def adc(machine, k):

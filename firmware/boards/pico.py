@@ -23,4 +23,4 @@ PINS = tuple(range(29))
 ADC_PINS = {0: 26, 1: 27, 2: 28}
 I2C_BUSES = {0: (4, 5), 1: (14, 15)}
 
-pin_out, pin_in, adc, i2c = make(ADC_PINS, I2C_BUSES)
+pin_out, pin_in, adc, i2c, one_shot = make(ADC_PINS, I2C_BUSES)

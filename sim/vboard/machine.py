@@ -1,7 +1,9 @@
 # The virtual board's `machine` module, for the MicroPython unix port (which has none).
 # Pin, ADC, I2C, Timer and WDT talk to the simulated plant in the supervising sim.board process
 # through two FIFOs; time is virtual and advances only when the firmware sleeps, so a 3 s
-# settle costs no 3 s of wall time.  Not board code: it stands in for the silicon.
+# settle costs no 3 s of wall time.  A one-shot Timer fires at the virtual microsecond it was
+# set for (the sleep it falls in is split there), as the rp2's alarm does.  Not board code: it
+# stands in for the silicon.
 #
 # Wire protocol (fixed-size little-endian records, one each way per clock advance):
 #   shim -> plant  <q t_us> <I pin bits>            t_us = -1: reset (then the pin bits are 0)
@@ -42,7 +44,7 @@ def _advance(t_us):
         _state["i2c"][k] = words[3 + k]
     t_us += words[11]
     _state["t"] = t_us
-    for tm in _state["timers"]:
+    for tm in list(_state["timers"]):  # a callback may stop a timer
         if tm.period_us and t_us - tm.last >= tm.period_us:
             tm.last = t_us
             tm.callback(tm)
@@ -65,6 +67,18 @@ class VirtualClock:
         return _state["t"]
 
     def sleep_until(self, t_us):
+        # One-shot timers due on the way fire at their own virtual time, as an alarm would.
+        while True:
+            due = None
+            for tm in _state["timers"]:
+                if tm.due is not None and tm.due <= t_us and (due is None or tm.due < due.due):
+                    due = tm
+            if due is None:
+                break
+            if due.due > _state["t"]:
+                _advance(due.due)
+            due.due = None
+            due.callback(due)
         if t_us > _state["t"]:
             _advance(t_us)
 
@@ -136,16 +150,25 @@ class Timer:
 
     def __init__(self, ident=-1):
         self.period_us = 0
+        self.due = None  # a one-shot's virtual firing time
         self.callback = None
         self.last = _state["t"]
 
-    def init(self, period=0, mode=1, callback=None):
-        self.period_us = period * 1000
+    def init(self, period=0, mode=1, callback=None, tick_hz=1000, hard=False):
+        us = period * 1000000 // tick_hz
         self.callback = callback
         self.last = _state["t"]
-        _state["timers"].append(self)
+        if mode == Timer.ONE_SHOT:
+            self.period_us = 0
+            self.due = _state["t"] + max(1, us)
+        else:
+            self.period_us = us
+            self.due = None
+        if self not in _state["timers"]:
+            _state["timers"].append(self)
 
     def deinit(self):
+        self.due = None
         if self in _state["timers"]:
             _state["timers"].remove(self)
 

@@ -4,7 +4,8 @@
 
 import sys
 
-MODULES = ("test_lut", "test_pulse", "test_controllers", "test_plus", "test_alloc", "test_firmware", "test_reliability")
+MODULES = ("test_lut", "test_pulse", "test_controllers", "test_plus", "test_alloc", "test_firmware", "test_timing",
+           "test_reliability")
 
 
 def run(modules=MODULES):

@@ -108,6 +108,7 @@ class Board:
         if self.cfg is None:
             raise C.ConfigError(why)
         profile = boards()[self.cfg["board"]]
+        self.profile = profile
         m = self.machine
         ctl = controller_config({"max_pa": self.cfg["max_pa"], "min_pa": self.cfg["min_pa"],
                                  "max_on_us": self.cfg["max_on_us"], "band_infl_pa": self.cfg["band_infl_pa"],
@@ -229,6 +230,16 @@ class Board:
         if self.wdt is not None:
             self.wdt.feed()
 
+    def _hand_over(self):
+        # Ctrl-C hands the board to the REPL (a user, mpremote, make flash): the watchdog must
+        # not reset it meanwhile.  A crash keeps it armed, so a standalone board recovers.
+        if self.wdt is None:
+            return
+        if self.profile.stop_watchdog(self.machine):
+            self.serial.write("# watchdog stopped for the REPL")
+        else:
+            self.serial.write("# watchdog still armed: this board resets %d ms from now" % self.cfg["watchdog_ms"])
+
     def _persist(self):
         # Adapted tables (inverse-plus) go to flash atomically; a failed write keeps the old file.
         for ch in self.channels:
@@ -261,8 +272,12 @@ class Board:
                 if ticks_diff(t, now) < 0:
                     t = now  # late: no burst of catch-up ticks (time is passed in; none is owed)
                 self.clock.sleep_until(t)
-        finally:
+        except KeyboardInterrupt:
             self.close_all()
+            self._hand_over()
+            raise
+        finally:
+            self.close_all()  # a crash too (its watchdog, still armed, then resets the board)
             self.serial.write("# stopped: all valves closed")
 
 

@@ -27,6 +27,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 import tty
 from pathlib import Path
 
@@ -40,7 +41,7 @@ RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
 SOFT_REBOOT = b"MPY: soft reboot\r\n"
 ADC_FULL_12 = 4095
 SSC_I2C_MIN, SSC_I2C_SPAN = 1638, 14745 - 1638
-REQ = struct.Struct("<qI")  # the FIFO records of sim/vboard/machine.py
+REQ = struct.Struct("<qIq")  # the FIFO records of sim/vboard/machine.py
 REP = struct.Struct("<11HI")
 NAK = 0xFFFF
 I2C_BASE = 0x28
@@ -107,6 +108,11 @@ class VirtualBoard:
         self.fault = fault  # an injected sim.faults.Fault, or None
         self.lock = threading.Lock()
         self.stopped = False
+        # The silicon's watchdog: armed by the firmware's WDT, it outlives soft resets and runs
+        # on in the REPL, where no clock request comes, at the wall clock's pace from the last.
+        self.wdt_deadline = None
+        self.last_request = (0, 0.0)  # (virtual us, wall s) of the last clock request
+        self.in_repl = False  # the interpreter printed a REPL prompt since its last request
 
     # -- the interpreter -------------------------------------------------------------------
     def spawn(self, run_main, into_raw=False):
@@ -153,6 +159,7 @@ class VirtualBoard:
         if self.reset_reason:
             self.log(f"vboard: reset ({self.reset_reason})")
             self.reset_reason = None
+            self.wdt_deadline = None  # a hard reset stops the watchdog
             self.raw_mode = False  # a reset leaves any REPL mode behind
             self.kill()
             self.spawn(run_main=True)
@@ -174,6 +181,8 @@ class VirtualBoard:
     def _from_board(self, data):
         if TRACE:
             self.log(f"vboard> {data!r}")
+        if b">>> " in data or b"raw REPL" in data or data.endswith(b">"):
+            self.in_repl = True
         if self.swallow is not None:
             self.swallow += data
             k = self.swallow.find(RAW_BANNER)
@@ -195,10 +204,19 @@ class VirtualBoard:
                     data = b""
                 if data:
                     self._from_board(data)
+            self._watchdog()
             if self.proc and self.proc.poll() is not None:
                 self._after_exit()
             elif self.reset_reason:
                 self._after_exit()
+
+    def _watchdog(self):
+        if self.wdt_deadline is None or not self.in_repl or self.reset_reason:
+            return
+        t_us, wall = self.last_request
+        now_us = t_us + int((time.monotonic() - wall) * 1e6)
+        if now_us > self.wdt_deadline:
+            self.reset_reason = f"watchdog: {(now_us - self.wdt_deadline) // 1000} ms past its deadline, in the REPL"
 
     # -- the plants --------------------------------------------------------------------------
     def _advance(self, t_us, pins, last_t):
@@ -278,7 +296,17 @@ class VirtualBoard:
                 req = _read_exact(inp, REQ.size)
                 if req is None:
                     break
-                t_us, pins = REQ.unpack(req)
+                t_us, pins, wdt = REQ.unpack(req)
+                if wdt >= 0:
+                    self.wdt_deadline = wdt
+                elif wdt == -1:
+                    self.wdt_deadline = None
+                if t_us >= 0:
+                    self.in_repl = False
+                    self.last_request = (t_us, time.monotonic())
+                    if self.wdt_deadline is not None and t_us > self.wdt_deadline:
+                        self.reset_reason = f"watchdog: {(t_us - self.wdt_deadline) // 1000} ms without a feed"
+                        break
                 if EDGES and pins != last_pins and last_t is not None:
                     # a request's pins are those held since the last one: they changed then
                     with open(EDGES, "a") as f:

@@ -33,3 +33,9 @@ def adc(machine, k):
     if hasattr(a, "atten"):
         a.atten(machine.ADC.ATTN_11DB)  # full 0..3.3 V range
     return a
+
+
+def stop_watchdog(machine):
+    # The ESP32 port's machine.WDT (the task watchdog) cannot be stopped from Python: with
+    # watchdog_ms set, the REPL is reset watchdog_ms after the hand-over.  Use 0 to develop.
+    return False

@@ -24,3 +24,17 @@ ADC_PINS = {0: 26, 1: 27, 2: 28}
 I2C_BUSES = {0: (4, 5), 1: (14, 15)}
 
 pin_out, pin_in, adc, i2c, one_shot = make(ADC_PINS, I2C_BUSES)
+
+WATCHDOG_CTRL = 0x40058000  # RP2040 datasheet 4.7.6: WATCHDOG CTRL, bit 30 ENABLE
+WATCHDOG_ENABLE = 1 << 30
+
+
+def stop_watchdog(machine):
+    # MicroPython cannot disarm machine.WDT, and a soft reset leaves the silicon's watchdog
+    # running: clear its ENABLE bit, so a board handed to the REPL (Ctrl-C, mpremote, make
+    # flash) is not reset a second later.  True when it is stopped.
+    mem = getattr(machine, "mem32", None)
+    if mem is None:
+        return False
+    mem[WATCHDOG_CTRL] = mem[WATCHDOG_CTRL] & ~WATCHDOG_ENABLE
+    return True

@@ -6,7 +6,10 @@
 # stands in for the silicon.
 #
 # Wire protocol (fixed-size little-endian records, one each way per clock advance):
-#   shim -> plant  <q t_us> <I pin bits>            t_us = -1: reset (then the pin bits are 0)
+#   shim -> plant  <q t_us> <I pin bits> <q watchdog>   t_us = -1: reset (then the pin bits are 0);
+#                  watchdog: its deadline (virtual us), -1 stopped (mem32), -2 no news (this
+#                  interpreter has made no WDT: the silicon's watchdog, which outlives a soft
+#                  reset, is the supervisor's, and it runs on in the REPL)
 #   plant -> shim  <H adc0> <H adc1> <H adc2> <H i2c word for address 0x28 + k, k = 0..7>
 #                  (an I2C word of 0xFFFF: the device does not acknowledge) <I skip_us>: time the
 #                  firmware lost (an injected stall), added to the clock
@@ -16,13 +19,15 @@ import struct
 import sys
 
 _DIR = os.getenv("PNEU_VBOARD_DIR")
-_REQ = "<qI"
+_REQ = "<qIq"
 _REP = "<11HI"
 _REP_SIZE = 26
 _I2C_BASE = 0x28
+_WDT_CTRL = 0x40058000  # the RP2040's WATCHDOG CTRL register and its ENABLE bit
+_WDT_ENABLE = 1 << 30
 
 _state = {"t": 0, "pins": 0, "adc": [0, 0, 0], "i2c": [0xFFFF] * 8, "timers": [], "wdt": None, "out": None,
-          "inp": None, "rep": bytearray(_REP_SIZE)}
+          "inp": None, "rep": bytearray(_REP_SIZE), "wdt_news": -2}
 
 
 def _link():
@@ -34,7 +39,9 @@ def _link():
 
 def _advance(t_us):
     out, inp = _link()
-    out.write(struct.pack(_REQ, t_us, _state["pins"]))  # unbuffered on the unix port
+    w = _state["wdt"]
+    news = w.fed + w.timeout_us if w is not None else _state["wdt_news"]
+    out.write(struct.pack(_REQ, t_us, _state["pins"], news))  # unbuffered on the unix port
     rep = _state["rep"]
     if inp.readinto(rep) != _REP_SIZE:
         sys.exit(0)  # the supervisor went away
@@ -48,16 +55,13 @@ def _advance(t_us):
         if tm.period_us and t_us - tm.last >= tm.period_us:
             tm.last = t_us
             tm.callback(tm)
-    w = _state["wdt"]
-    if w is not None and t_us - w.fed > w.timeout_us:
-        _reset("watchdog: %d ms without a feed" % ((t_us - w.fed) // 1000))
 
 
 def _reset(why):
     # The supervisor restarts the interpreter, which then runs main.py (a hard reset).
     sys.stdout.write("# reset: %s\n" % why)
     out, inp = _link()
-    out.write(struct.pack(_REQ, -1, 0))
+    out.write(struct.pack(_REQ, -1, 0, -2))
     inp.readinto(_state["rep"])  # never answered: the process is replaced
     sys.exit(0)
 
@@ -178,9 +182,26 @@ class WDT:
         self.timeout_us = timeout * 1000
         self.fed = _state["t"]
         _state["wdt"] = self
+        _advance(_state["t"])  # the silicon is armed now, even if no sleep follows (the REPL)
 
     def feed(self):
         self.fed = _state["t"]
+
+
+class _Mem32:
+    # machine.mem32, for the one register the firmware writes: clearing WATCHDOG CTRL's ENABLE
+    # stops the watchdog (firmware/boards/pico.py), and the silicon is told at once.
+    def __getitem__(self, addr):
+        return _WDT_ENABLE if addr == _WDT_CTRL and _state["wdt"] is not None else 0
+
+    def __setitem__(self, addr, value):
+        if addr == _WDT_CTRL and not value & _WDT_ENABLE and _state["wdt"] is not None:
+            _state["wdt"] = None
+            _state["wdt_news"] = -1
+            _advance(_state["t"])
+
+
+mem32 = _Mem32()
 
 
 def reset():

@@ -16,6 +16,7 @@ How it is put together:
 """
 
 import argparse
+import copy
 import json
 import os
 import pty
@@ -41,8 +42,9 @@ RAW_BANNER = b"raw REPL; CTRL-B to exit\r\n"
 SOFT_REBOOT = b"MPY: soft reboot\r\n"
 ADC_FULL_12 = 4095
 SSC_I2C_MIN, SSC_I2C_SPAN = 1638, 14745 - 1638
-REQ = struct.Struct("<qIq")  # the FIFO records of sim/vboard/machine.py
-REP = struct.Struct("<11HI")
+REQ = struct.Struct("<qIqq")  # the FIFO records of sim/vboard/machine.py
+REP = struct.Struct("<11HIH")  # then that many more sets of 11 words: the milliseconds ahead
+BATCH_MS = 64  # the most milliseconds one reply looks ahead
 NAK = 0xFFFF
 I2C_BASE = 0x28
 TRACE = bool(os.environ.get("PNEU_VBOARD_TRACE"))  # log everything the board prints to stderr
@@ -246,6 +248,19 @@ class VirtualBoard:
             elif f.kind == "power-loss":
                 self.reset_reason = "power loss"
                 self._coast(POWER_OFF_US, 0, chans)
+        return self._words(chans), skip_us
+
+    def _step_steady(self, ms, pins, chans):
+        """Step every plant ms milliseconds with the pins held (no fault is injected)."""
+        for _ in range(ms):
+            for k, (cp, dp, _) in enumerate(chans):
+                self.plants[k].last = self.plants[k].step(1e-3, bool(pins >> cp & 1), bool(pins >> dp & 1))
+            self.plant_t += 1000
+
+    def _words(self, chans):
+        """The sensor words the board reads now (the FIFO reply's 11 words)."""
+        w = self.wiring
+        f = self.fault
         words = [0, 0, 0] + [NAK] * 8
         for k, (_, _, sensor) in enumerate(chans):
             kpa = self.plants[k].last
@@ -262,7 +277,7 @@ class VirtualBoard:
             sup = getattr(self.plants[0], "sensed_supply_kpa", None)
             if sup is not None:
                 words[w.supply["adc"]] = adc_u16(sup, w.supply.get("range_kpa", 103.421))
-        return REP.pack(*words, skip_us)
+        return words
 
     def _coast(self, us, pins, chans):
         """The plant goes on for `us` with the pins held (a stalled loop, or no power)."""
@@ -284,19 +299,39 @@ class VirtualBoard:
                 self.fault_peak_kpa = max(getattr(self, "fault_peak_kpa", p), p)
 
     def serve_plants(self, ipc, generation):
-        """Serve one interpreter's clock requests until it goes away."""
+        """Serve one interpreter's clock requests until it goes away.
+
+        While the valves are steady the plant's future is known: each reply carries the sensor
+        words of up to BATCH_MS milliseconds ahead, computed on copies of the plants, and the
+        board's machine module serves its ticks from them until a pin changes or they run out.
+        The next request says how far they were used ("since"): the plants take up the copies'
+        state there (recomputed when the pins changed part-way).  The board sees, tick by tick,
+        what it would have seen without this; without it, each 1 ms tick was one round trip.
+        """
         try:
             inp = os.open(ipc / "to_plant", os.O_RDONLY)
             out = os.open(ipc / "from_plant", os.O_WRONLY)
         except OSError:
             return
         last_t, last_pins = None, 0
+        spec = None  # (first ms, ms ahead, pins, the plants that far ahead, their plant_t)
+        ahead = 1
         try:
             while not self.stopped and generation == self.generation:
                 req = _read_exact(inp, REQ.size)
                 if req is None:
                     break
-                t_us, pins, wdt = REQ.unpack(req)
+                t_us, pins, wdt, since = REQ.unpack(req)
+                if spec is not None and t_us >= 0:
+                    used = since // 1000 - spec[0]
+                    with self.lock:
+                        if used >= spec[1]:
+                            self.plants, self.plant_t = spec[3], spec[4]
+                        elif used > 0:
+                            self._step_steady(used, spec[2], self.wiring.channels[: len(self.plants)])
+                    ahead = min(BATCH_MS, 2 * ahead) if used >= spec[1] else 1
+                    last_t = since
+                    spec = None
                 if wdt >= 0:
                     self.wdt_deadline = wdt
                 elif wdt == -1:
@@ -316,9 +351,19 @@ class VirtualBoard:
                     self.reset_reason = "reset requested by the firmware"
                     break
                 with self.lock:
-                    reply = self._advance(t_us, pins, last_t)
+                    words, skip_us = self._advance(t_us, pins, last_t)
+                    batch = []
+                    if self.fault is None and self.copyable and not skip_us:
+                        chans = self.wiring.channels[: len(self.plants)]
+                        now = self.plants, self.plant_t
+                        self.plants = copy.deepcopy(self.plants)
+                        for _ in range(ahead):
+                            self._step_steady(1, pins, chans)
+                            batch += self._words(chans)
+                        spec = (t_us // 1000, ahead, pins, self.plants, self.plant_t)
+                        self.plants, self.plant_t = now
                 last_t = t_us
-                os.write(out, reply)
+                os.write(out, REP.pack(*words, skip_us, len(batch) // 11) + struct.pack(f"<{len(batch)}H", *batch))
         except OSError:
             pass
         finally:
@@ -329,6 +374,11 @@ class VirtualBoard:
         for p in self.plants:
             p.reset(0.0)
             p.last = 0.0
+        try:
+            copy.deepcopy(self.plants)
+            self.copyable = True
+        except Exception:  # a plug-in plant that cannot be copied: one round trip a tick
+            self.copyable = False
         self.spawn(run_main=True)
 
     def close(self):

@@ -21,6 +21,8 @@ STALL_US = 100000  # the loop must tick at least this often
 RUNNING = "running"  # present while the firmware runs: found at boot, the last run was cut short
 PERSIST_UPDATES = 8  # an adapted table is saved after this many updates ...
 PERSIST_US = 60000000  # ... and at most once a minute (flash wears)
+SERIAL_TICKS = 4  # the serial line is read every this many ticks: one poll of stdin costs an
+#                   RP2040 about 59 us (issue #23), and a command waits at most 3 ticks more
 
 
 def boards():
@@ -89,6 +91,7 @@ class Board:
         self.last_step = self.clock.ticks_us()  # the timer guard watches it
         self.persisted_at = self.last_step
         self.supply_up = False  # the receiver has reached supply_min since boot
+        self.serial_in = 1  # ticks until the serial line is read next
         try:
             self._boot()
         except C.ConfigError as e:
@@ -222,13 +225,20 @@ class Board:
         if self.pump is not None and faults & (F_LEAK | F_OVER | F_STUCK):
             self.pump.set(0)
         self.server.poll(now_us)
+        self.serial_in -= 1
+        if self.serial_in <= 0:
+            self.serial_in = SERIAL_TICKS
+            self._serve()
+        if self.wdt is not None:
+            self.wdt.feed()
+
+    def _serve(self):
+        # The bytes that have arrived, to the server (which replies through serial.write).
         while self.serial.any():
             b = self.serial.read_byte()
             if b < 0:
                 break
             self.server.feed(b)
-        if self.wdt is not None:
-            self.wdt.feed()
 
     def _hand_over(self):
         # Ctrl-C hands the board to the REPL (a user, mpremote, make flash): the watchdog must

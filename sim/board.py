@@ -20,6 +20,7 @@ import copy
 import json
 import os
 import pty
+import random
 import select
 import shutil
 import signal
@@ -44,7 +45,7 @@ ADC_FULL_12 = 4095
 SSC_I2C_MIN, SSC_I2C_SPAN = 1638, 14745 - 1638
 REQ = struct.Struct("<qIqq")  # the FIFO records of sim/vboard/machine.py
 REP = struct.Struct("<11HIH")  # then that many more sets of 11 words: the milliseconds ahead
-BATCH_MS = 64  # the most milliseconds one reply looks ahead
+BATCH_MS = int(os.environ.get("PNEU_VBOARD_AHEAD_MS", "64"))  # the most milliseconds a reply looks ahead (0: none)
 NAK = 0xFFFF
 I2C_BASE = 0x28
 TRACE = bool(os.environ.get("PNEU_VBOARD_TRACE"))  # log everything the board prints to stderr
@@ -61,6 +62,22 @@ def adc_u16(kpa, range_kpa=103.421):
 def i2c_word(kpa, range_kpa=103.421, status=0):
     c = round(SSC_I2C_MIN + SSC_I2C_SPAN * kpa / range_kpa)
     return (status << 14) | min(16383, max(0, c))
+
+
+def clone(plant):
+    """A copy of a plant to compute ahead on: its own random generators, sub-objects and
+    containers (a deepcopy spends milliseconds on the generators' state alone)."""
+    c = copy.copy(plant)
+    for k, v in vars(plant).items():
+        if isinstance(v, random.Random):
+            r = random.Random()
+            r.setstate(v.getstate())
+            setattr(c, k, r)
+        elif isinstance(v, (list, dict, set, bytearray)):
+            setattr(c, k, copy.deepcopy(v))
+        elif hasattr(v, "__dict__") and not callable(v):
+            setattr(c, k, clone(v))
+    return c
 
 
 def _read_exact(fd, n):
@@ -257,6 +274,40 @@ class VirtualBoard:
                 self.plants[k].last = self.plants[k].step(1e-3, bool(pins >> cp & 1), bool(pins >> dp & 1))
             self.plant_t += 1000
 
+    def _ahead(self, t_us, pins, ahead, skip_us):
+        """The words of the next `ahead` ms with the pins held, computed on copies of the plants,
+        and the spec they leave; nothing where a fault is injected or the plants cannot be copied."""
+        if self.fault is not None or not self.copyable or skip_us or not ahead:
+            return [], None
+        chans = self.wiring.channels[: len(self.plants)]
+        now = self.plants, self.plant_t
+        self.plants = [clone(p) for p in self.plants]
+        batch = []
+        for _ in range(ahead):
+            self._step_steady(1, pins, chans)
+            batch += self._words(chans)
+        spec = (t_us // 1000, ahead, pins, self.plants, self.plant_t)
+        self.plants, self.plant_t = now
+        return batch, spec
+
+    def _next_reply(self, spec):
+        """While the board uses the words ahead (on the other core), compute the reply it will
+        want if it uses them all and keeps its pins: (its ms, the words then, the words ahead,
+        the plants then, their plant_t, the spec it leaves)."""
+        chans = self.wiring.channels[: len(self.plants)]
+        now = self.plants, self.plant_t
+        self.plants, self.plant_t = [clone(p) for p in spec[3]], spec[4]
+        self._step_steady(1, spec[2], chans)
+        words = self._words(chans)
+        at_next = [clone(p) for p in self.plants], self.plant_t
+        batch = []
+        for _ in range(BATCH_MS):
+            self._step_steady(1, spec[2], chans)
+            batch += self._words(chans)
+        nxt = (spec[0] + spec[1] + 1, BATCH_MS, spec[2], self.plants, self.plant_t)
+        self.plants, self.plant_t = now
+        return nxt[0], words, batch, at_next[0], at_next[1], nxt
+
     def _words(self, chans):
         """The sensor words the board reads now (the FIFO reply's 11 words)."""
         w = self.wiring
@@ -315,13 +366,19 @@ class VirtualBoard:
             return
         last_t, last_pins = None, 0
         spec = None  # (first ms, ms ahead, pins, the plants that far ahead, their plant_t)
-        ahead = 1
+        pre = None  # the next reply, computed while the board used this one (see _next_reply)
+        ahead = min(BATCH_MS, 1)
         try:
             while not self.stopped and generation == self.generation:
                 req = _read_exact(inp, REQ.size)
                 if req is None:
                     break
                 t_us, pins, wdt, since = REQ.unpack(req)
+                hit = (pre is not None and t_us >= 0 and pins == spec[2] and t_us // 1000 == pre[0]
+                       and since // 1000 == spec[0] + spec[1])
+                if hit:  # the board used every word ahead and kept its pins: the reply is ready
+                    last_t = since
+                    spec = None
                 if spec is not None and t_us >= 0:
                     used = since // 1000 - spec[0]
                     with self.lock:
@@ -329,7 +386,7 @@ class VirtualBoard:
                             self.plants, self.plant_t = spec[3], spec[4]
                         elif used > 0:
                             self._step_steady(used, spec[2], self.wiring.channels[: len(self.plants)])
-                    ahead = min(BATCH_MS, 2 * ahead) if used >= spec[1] else 1
+                    ahead = min(BATCH_MS, 2 * ahead) if used >= spec[1] else min(BATCH_MS, 1)
                     last_t = since
                     spec = None
                 if wdt >= 0:
@@ -351,19 +408,18 @@ class VirtualBoard:
                     self.reset_reason = "reset requested by the firmware"
                     break
                 with self.lock:
-                    words, skip_us = self._advance(t_us, pins, last_t)
-                    batch = []
-                    if self.fault is None and self.copyable and not skip_us:
-                        chans = self.wiring.channels[: len(self.plants)]
-                        now = self.plants, self.plant_t
-                        self.plants = copy.deepcopy(self.plants)
-                        for _ in range(ahead):
-                            self._step_steady(1, pins, chans)
-                            batch += self._words(chans)
-                        spec = (t_us // 1000, ahead, pins, self.plants, self.plant_t)
-                        self.plants, self.plant_t = now
+                    if hit:
+                        self.plants, self.plant_t = pre[3], pre[4]
+                        words, skip_us, batch, spec = pre[1], 0, pre[2], pre[5]
+                    else:
+                        words, skip_us = self._advance(t_us, pins, last_t)
+                        batch, spec = self._ahead(t_us, pins, ahead, skip_us)
+                    pre = None
                 last_t = t_us
                 os.write(out, REP.pack(*words, skip_us, len(batch) // 11) + struct.pack(f"<{len(batch)}H", *batch))
+                if spec is not None and spec[1] == BATCH_MS:
+                    with self.lock:
+                        pre = self._next_reply(spec)
         except OSError:
             pass
         finally:
@@ -371,11 +427,12 @@ class VirtualBoard:
             os.close(out)
 
     def start(self):
+        self.started = time.monotonic()
         for p in self.plants:
             p.reset(0.0)
             p.last = 0.0
         try:
-            copy.deepcopy(self.plants)
+            [clone(p) for p in self.plants]
             self.copyable = True
         except Exception:  # a plug-in plant that cannot be copied: one round trip a tick
             self.copyable = False
@@ -384,6 +441,9 @@ class VirtualBoard:
     def close(self):
         self.stopped = True
         self.kill()
+        wall = time.monotonic() - self.started
+        self.log(f"vboard: {self.plant_t / 1e6:.1f} s of board time in {wall:.1f} s of wall time "
+                 f"({self.plant_t / 1e6 / max(wall, 1e-9):.1f}x real time)")
         if self.fault and self.fault.active:
             self.log(f"vboard: fault {self.fault.kind}: true peak {getattr(self, 'fault_peak_kpa', 0.0):.2f} kPa "
                      f"after it, {getattr(self, 'peak_kpa', 0.0):.2f} kPa overall")

@@ -3,7 +3,7 @@
 
 import os
 
-from firmware.app import Board
+from firmware.app import SERIAL_TICKS, Board
 from firmware.store import Store
 
 
@@ -196,11 +196,23 @@ def run_ms(board, world, ms):
 
 
 def ask(board, world, serial, line, ms=2):
-    # Send one request, run the loop, return the lines written since.
+    # Send one request, run the loop until the board has read it (it reads the serial line
+    # every SERIAL_TICKS ticks) and then ms ticks more, return the lines written since.
     n = len(serial.lines)
     serial.send(line + "\n")
-    run_ms(board, world, ms)
+    read_line(board, world, serial)
+    run_ms(board, world, ms - 1)
     return serial.lines[n:]
+
+
+def read_line(board, world, serial):
+    # Tick until the board has taken every byte sent (within SERIAL_TICKS ticks).
+    for _ in range(SERIAL_TICKS):
+        board.step(world.t)
+        world.advance_ms()
+        if not serial.rx:
+            return
+    raise AssertionError("the board did not read its serial line in %d ticks" % SERIAL_TICKS)
 
 
 CONFIG = """{

@@ -5,7 +5,7 @@ from binascii import crc32, hexlify
 from shared.inverse_plus import ALL, ECONOMY
 from shared.lut import Lut
 from shared.protocol import parse_reply
-from tests.core.fakes import CONFIG, World, ask, boot, run_ms
+from tests.core.fakes import CONFIG, World, ask, boot, read_line, run_ms
 from tests.core.fixtures import Lcg, locked, synthetic_blob
 
 
@@ -37,7 +37,7 @@ def test_every_malformed_line_gets_err_and_no_valve_moves():
             line = line.replace(b"\n", b"").replace(b"\x03", b"")
         n = len(serial.lines)
         serial.send(line + b"\n")
-        run_ms(board, world, 1)
+        read_line(board, world, serial)
         out = serial.lines[n:]
         assert len(out) == 1 and out[0].startswith("ERR "), (line, out)
     assert world.opened == 0

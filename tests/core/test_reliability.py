@@ -1,7 +1,7 @@
 # Corrupt blobs, cut writes and protocol garbage, on every interpreter (issue: reliability).
 
 from shared.blob import BlobError, parse
-from tests.core.fakes import CONFIG, ask, boot, scratch_store, write_file
+from tests.core.fakes import CONFIG, ask, boot, read_line, scratch_store, write_file
 from tests.core.fixtures import Lcg, raises, synthetic_blob
 
 FUZZ_LINES = 20000  # tests/test_reliability.py runs 100 000 on the unix port
@@ -80,8 +80,7 @@ def fuzz(board, world, serial, n, seed):
     bad = 0
     for _ in range(n):
         serial.send(malformed(rng) + b"\n")
-        board.step(world.t)
-        world.advance_ms()
+        read_line(board, world, serial)
         if len(serial.lines) != 1 or not serial.lines[0].startswith("ERR "):
             bad += 1
         del serial.lines[:]

@@ -65,6 +65,7 @@ def main(argv=None):
                     raise LinkError(f"the board on {args.port} has {len(b)} channel(s); channel {k} does not exist")
                 if args.lut:
                     b[k].install_lut(args.lut)
+                b[k].set_kpa(0)  # released first: the controller starts from no stale reference
                 b[k].controller = args.controller
             print(f"{b.info['board']} (firmware {b.info['firmware']}) on {args.port}: channels "
                   f"{args.channels}, {args.controller}")

@@ -108,6 +108,8 @@ def test_an_exception_in_the_block_closes_the_valves(board, lut):
 
 @needs_micropython
 def test_grasp_example(board, lut, tmp_path):
+    with Board(board.port, timeout_s=10) as b:
+        b[0].clear()  # from a clean start: the tests before leave this shared board as they please
     png = tmp_path / "grasp.png"
     r = run([sys.executable, "examples/grasp.py", "--port", board.port, "--lut", str(lut), "--grip-kpa", "30",
              "--tol-kpa", "1.0", "--plot", str(png)], timeout=300)

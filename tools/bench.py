@@ -248,6 +248,40 @@ def board_cost_section():
             "the rp2 emulator's figures of issue #23; tools/board_cost.py gives them).", ""] + board_cost.table(res) + [""]
 
 
+def vboard_section():
+    """Board time per wall second on the virtual board: a fast-plan calibration over its pty, and
+    a closed loop (grasp cycles through the host API); the board's own log gives both times."""
+    import re
+    import tempfile
+
+    def run(cmds):
+        proc = subprocess.Popen([sys.executable, "-m", "sim.board", "--pty", "--orifice", "0.9"], cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        port = proc.stdout.readline().split()[1]
+        t0 = time.monotonic()
+        for cmd in cmds:
+            subprocess.run([sys.executable, *cmd(port)], cwd=ROOT, check=True, capture_output=True)
+        wall = time.monotonic() - t0
+        proc.terminate()
+        err = proc.communicate(timeout=30)[1]
+        board_s = float(re.search(r"vboard: ([\d.]+) s of board time", err).group(1))
+        return board_s, wall
+
+    with tempfile.TemporaryDirectory() as d:
+        cal = run([lambda port: ["host/calibrate.py", "--port", port, "--quiet", "--out", f"{d}/lut.bin"]])
+        loop = run([lambda port: ["examples/grasp.py", "--port", port, "--lut", f"{d}/lut.bin", "--plot", f"{d}/g.png"]]
+                   * 3)
+    lines = ["## The virtual board's speed (python -m sim.board)", "",
+             "Board seconds per wall second, from the board's own log (`vboard: ... s of board time in ... s of wall "
+             "time`), 0.9 mm, this 2-core machine. Goal: >= 20x, and the default fast plan calibrates over the pty in "
+             "<= 3 min.", "", "| run | wall time | board time | board s per wall s |", "|---|---|---|---|",
+             f"| `host/calibrate.py --port` (fast plan, 500 experiments and 40 held out) | {cal[1]:.0f} s | {cal[0]:.0f} s "
+             f"| {cal[0] / cal[1]:.1f}x |",
+             f"| `examples/grasp.py --port` x3 (inverse-plus, closed loop) | {loop[1]:.0f} s | {loop[0]:.0f} s | "
+             f"{loop[0] / loop[1]:.1f}x |", ""]
+    return lines
+
+
 def zoo_section():
     """Every controller on every (plant, reference) of both zoos, on the seeds fixed here."""
     from sim import zoo
@@ -302,6 +336,7 @@ def main():
     lines += closed_loop_section()
     lines += firmware_section()
     lines += board_cost_section()
+    lines += vboard_section()
     print("\n".join(lines[-20:]), flush=True)
     if not args.quick:
         lines += plans_section()

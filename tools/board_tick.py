@@ -16,6 +16,7 @@ import sys
 import time
 
 from tests.core.fakes import FakeSerial, World, remove_scratch, scratch_store, write_file
+from tests.core.fakes import make_machine as fake_machine
 from tests.core.fixtures import synthetic_blob
 
 SENSOR1 = '{"type": "analog", "adc": 0}'
@@ -49,21 +50,8 @@ class Tank(World):
 
 
 def make_machine(world):
-    class Pin:
-        OUT = 1
-        IN = 0
-        PULL_UP = 1
-
-        def __init__(self, n, mode=0, pull=None, value=None):
-            self.n = n
-
-        def init(self, *args):
-            pass
-
-        def value(self, v=None):
-            if v is None:
-                return world.pins.get(self.n, 1)
-            world.pins[self.n] = v
+    # The tests' fake machine, with sensors that read the words the tank left.
+    m = fake_machine(world)
 
     class ADC:
         def __init__(self, pin):
@@ -82,11 +70,7 @@ def make_machine(world):
             buf[0] = (c >> 8) & 0x3F
             buf[1] = c & 0xFF
 
-    class Machine:
-        pass
-
-    m = Machine()
-    m.Pin, m.ADC, m.I2C = Pin, ADC, I2C
+    m.ADC, m.I2C = ADC, I2C
     return m
 
 

@@ -40,9 +40,12 @@ class LeakIn:
 def test_board_vents_a_leak_and_latches_the_fault():
     with VBoard("--plant", "tests/test_board_safety.py:LeakIn") as board:
         link = Link(board.port, timeout_s=10)
-        assert wait_for(lambda: "leak" in link.request("READ 0")["fault"], timeout=60)
+        deadline = time.monotonic() + 60
         f = link.request("READ 0")
-        assert f["valves"] == "2"  # venting
+        while "leak" not in f["fault"] and time.monotonic() < deadline:
+            f = link.request("READ 0")  # no pause: the virtual board runs 25x real time
+        assert "leak" in f["fault"]
+        assert f["valves"] == "2"  # venting (until the noise-free plug-in plant's reading freezes)
         st = link.request("STATUS")
         assert "leak" in st["ch0"]
         with pytest.raises(LinkError, match="FAULT"):

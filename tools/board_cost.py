@@ -29,6 +29,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -47,11 +48,12 @@ GOALS_US = {1: 250.0, 4: 700.0}  # inverse-plus on every channel, within a 1 ms 
 
 
 def _run(args, valgrind=False):
-    cmd = [find("micropython"), "tools/board_tick.py", *map(str, args)]
-    if valgrind:
-        cmd = [shutil.which("valgrind"), "--tool=callgrind", "--callgrind-out-file=/dev/null"] + cmd
-    r = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ, MICROPYPATH=f"{ROOT}:.frozen"), capture_output=True,
-                       text=True)
+    with tempfile.TemporaryDirectory(prefix="pneu-tick-") as flash:
+        cmd = [find("micropython"), "tools/board_tick.py", *map(str, args), flash]
+        if valgrind:
+            cmd = [shutil.which("valgrind"), "--tool=callgrind", "--callgrind-out-file=/dev/null"] + cmd
+        r = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ, MICROPYPATH=f"{ROOT}:.frozen"), capture_output=True,
+                           text=True)
     if r.returncode != 0:
         raise SystemExit(f"error: tools/board_tick.py {' '.join(map(str, args))} failed: "
                          f"{(r.stdout + r.stderr).strip().splitlines()[-1:]}")

@@ -1,9 +1,10 @@
 # The firmware's loop tick on a fake machine, for tools/board_cost.py (run by the unix port):
-#     MICROPYPATH=.:.frozen micropython tools/board_tick.py CHANNELS CONTROLLER TICKS
+#     MICROPYPATH=.:.frozen micropython tools/board_tick.py CHANNELS CONTROLLER TICKS DIR
 # Boots 1 channel (analog sensor, the default config) or 4 (I2C sensors: an RP2040 has three ADC
 # inputs), runs TICKS of Board.step on a reference that steps every 500 ms, and prints the wall
 # microseconds per tick, median of 5 blocks.  CONTROLLER "none" runs the same loop without the
-# board (the fake plant alone), the baseline that board_cost.py subtracts.  It also prints how
+# board (the fake plant alone), the baseline that board_cost.py subtracts.  DIR is an empty
+# directory of this run's own, the board's flash (runs under valgrind may go in parallel).  It also prints how
 # often a tick asks the serial line for input (one select.poll of stdin each on a board) and
 # reads an I2C sensor (a bus transaction each).
 #
@@ -15,7 +16,8 @@ import gc
 import sys
 import time
 
-from tests.core.fakes import FakeSerial, World, remove_scratch, scratch_store, write_file
+from firmware.store import Store
+from tests.core.fakes import FakeSerial, World, write_file
 from tests.core.fakes import make_machine as fake_machine
 from tests.core.fixtures import synthetic_blob
 
@@ -97,7 +99,7 @@ def main():
     if controller != "none":
         from firmware.app import Board
 
-        store = scratch_store()
+        store = Store(sys.argv[4])
         write_file(store, "config.json", config(channels, controller))
         blob = synthetic_blob()
         for k in range(channels):
@@ -131,4 +133,3 @@ def main():
 
 
 main()
-remove_scratch()

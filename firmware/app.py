@@ -1,7 +1,8 @@
 # The standalone board: boot (config, tables, hardware) and the control loop.
-#   sensors sampled and channels ticked every tick_us (1 ms: >= 500 Hz sampling, 1 ms pulse
-#   resolution); the controllers decide at their own 10 ms period; serial bytes are served
-#   between ticks.  Hardware comes from the board profile and the injected machine module.
+#   sensors sampled and channels ticked every tick_us (1 ms: >= 500 Hz sampling); the
+#   controllers decide at their own 10 ms period; timed pulses end on the valves' one-shot
+#   timers where the board profile has them (else on the tick); the serial line is served every
+#   SERIAL_TICKS ticks.  Hardware comes from the board profile and the injected machine module.
 
 import gc
 import sys

@@ -79,13 +79,16 @@ def _advance(t_us, tell=False):
 
 
 def _timers(t_us):
+    # Most advances find no periodic timer due: only then copy the list (a callback may stop one).
     for tm in _state["timers"]:
         if tm.period_us and t_us - tm.last >= tm.period_us:
-            for tm in list(_state["timers"]):  # a callback may stop a timer
-                if tm.period_us and t_us - tm.last >= tm.period_us:
-                    tm.last = t_us
-                    tm.callback(tm)
-            return
+            break
+    else:
+        return
+    for tm in list(_state["timers"]):
+        if tm.period_us and t_us - tm.last >= tm.period_us:
+            tm.last = t_us
+            tm.callback(tm)
 
 
 def _reset(why):

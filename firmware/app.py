@@ -134,7 +134,7 @@ class Board:
                 self.problems.append("channel %d: controller %s needs a LUT; valves stay closed" % (k, c["controller"]))
             ch.lut_name = c["lut"]
             ch.ref_source = c["reference"]["source"]
-            ch.reference = self._reference(profile, c["reference"])
+            ch.set_reference(self._reference(profile, c["reference"]))
             self.channels.append(ch)
         if self.cfg["supply_sensor"]:
             self.supply = self._sensor(profile, self.cfg["supply_sensor"], buses)
@@ -203,28 +203,18 @@ class Board:
             self.pump.set(0)
 
     def step(self, now_us):
-        # One loop iteration: tick every channel, then serve the serial line.
+        # One loop iteration: tick every channel, then serve the serial line.  Kept to a frame
+        # of at most 11 words, as every function the tick calls (tools/frames.py): a larger one
+        # comes from the heap on every call.
         self.last_step = now_us
-        faults = 0
-        valves = 0
-        supply = 0
-        if self.supply is not None:
-            supply = self.supply.read()
-            low = supply < self.cfg["supply_min_pa"]
-            self.supply_up = self.supply_up or not low  # a receiver still filling after boot is no loss
-            if self.supply.fault or (low and self.supply_up):
-                for ch in self.channels:
-                    ch.faults |= F_SUPPLY  # no air to charge with, or no trustworthy reading of it
-                supply = 0
-        for ch in self.channels:
-            valves |= ch.tick(now_us, ch.reference.read(now_us), supply)
-            faults |= ch.faults
-        if not valves and ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
-            # Flash writes stall the loop: only with every valve closed, so no pulse runs long.
-            self.persisted_at = now_us
-            self._persist()
-        if self.pump is not None and faults & (F_LEAK | F_OVER | F_STUCK):
-            self.pump.set(0)
+        supply = 0 if self.supply is None else self._supply()
+        chs = self.channels
+        for k in range(len(chs)):  # a range loop keeps no iterator on the frame
+            chs[k].tick(now_us, supply)
+        if ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
+            self._persist_idle(now_us)
+        if self.pump is not None:
+            self._pump_check()
         self.server.poll(now_us)
         self.serial_in -= 1
         if self.serial_in <= 0:
@@ -232,6 +222,17 @@ class Board:
             self._serve()
         if self.wdt is not None:
             self.wdt.feed()
+
+    def _supply(self):
+        # The receiver's pressure, or 0 (unknown) with every channel's supply fault set.
+        supply = self.supply.read()
+        low = supply < self.cfg["supply_min_pa"]
+        self.supply_up = self.supply_up or not low  # a receiver still filling after boot is no loss
+        if self.supply.fault or (low and self.supply_up):
+            for ch in self.channels:
+                ch.faults |= F_SUPPLY  # no air to charge with, or no trustworthy reading of it
+            return 0
+        return supply
 
     def _serve(self):
         # The bytes that have arrived, to the server (which replies through serial.write).
@@ -250,6 +251,19 @@ class Board:
             self.serial.write("# watchdog stopped for the REPL")
         else:
             self.serial.write("# watchdog still armed: this board resets %d ms from now" % self.cfg["watchdog_ms"])
+
+    def _pump_check(self):
+        for ch in self.channels:
+            if ch.faults & (F_LEAK | F_OVER | F_STUCK):
+                self.pump.set(0)  # a leak, a stuck valve or over pressure: stop feeding air
+
+    def _persist_idle(self, now_us):
+        # Flash writes stall the loop: only with every valve closed, so no pulse runs long.
+        for ch in self.channels:
+            if ch.out:
+                return
+        self.persisted_at = now_us
+        self._persist()
 
     def _persist(self):
         # Adapted tables (inverse-plus) go to flash atomically; a failed write keeps the old file.

@@ -6,6 +6,7 @@
 # reading or a leak-in vents (a charge valve stuck open cannot be closed off); a sensor fault, a
 # frozen reading, a stall, a leak out or a lost supply close both valves.  tick() allocates nothing.
 
+from firmware.hal import SerialReference
 from shared.blob import reseal
 from shared.compat import const, ticks_diff
 from shared.controllers import NEEDS_LUT, make
@@ -61,6 +62,8 @@ class Channel:
         self.discharge = discharge
         self.sensor = sensor  # hal.AnalogSSC or hal.I2cSSC
         self.cfg = cfg  # shared.controllers config dict (limits, bands, period)
+        self.max_pa = cfg["max_pa"]
+        self.set_reference(SerialReference())
         self.lut = lut
         self.lut_error = lut_error  # why there is no table, for STATUS
         self.timer = PulseTimer(cfg["max_on_us"])
@@ -102,16 +105,24 @@ class Channel:
             self.experiment.hw = self._hw
         self.set_controller(cfg.get("controller", "off"))
 
+    def set_reference(self, reference):
+        # Where tick() takes the reference from: a serial one is set by SET and read as it is,
+        # any other (a pot, buttons, a sequence) is read every tick.
+        self.reference = reference
+        self.ref_polled = not isinstance(reference, SerialReference)
+
     def set_controller(self, name):
         # Returns an error string, or None.
         if name in NEEDS_LUT and self.lut is None:
             self.faults |= F_NOLUT
             self.controller_name = "off"
             self.ctl = make("off", self.cfg)
+            self.feeds_supply = False
             return "channel %d has no valid LUT (%s)" % (self.index, self.lut_error or "none loaded")
         self.faults &= ~F_NOLUT
         self.controller_name = name
         self.ctl = make(name, self.cfg, self.lut)
+        self.feeds_supply = name == "inverse-plus"  # its SUPPLY option reads the receiver
         if self.timed and hasattr(self.ctl, "timer"):
             self.ctl.timer.hw = self._hw
         self.mode = CONTROL
@@ -225,7 +236,7 @@ class Channel:
         elif self.spikes:
             self.spikes -= 1
         self.step_pa = d1
-        working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.cfg["max_pa"] // 2)
+        working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.max_pa >> 1)
         if p == self.last_p:
             self.same += 1
             # counted apart from the valve's start: a live sensor's quiet run at rest (10 and more
@@ -290,50 +301,63 @@ class Channel:
         if self.refills >= _REFILL_N:
             self.faults |= F_DRAIN
 
-    def tick(self, now_us, ref_pa, supply_pa=0):
-        # Read, check, decide, drive.  Returns the valve bits driven.
+    def tick(self, now_us, supply_pa=0):
+        # Read, check, decide, drive.  Returns the valve bits driven.  supply_pa is the
+        # receiver's reading (0: none).  Most ticks change no valve and touch no pin.
         self.now = now_us
+        ref_pa = self.reference.read(now_us) if self.ref_polled else self.reference.ref_pa
         p = self.sensor.read()
         self.p_pa = p
         if ref_pa != self.ref_pa:
             self.ref_at = now_us
             self.steady = False
             self.refills = 0
+            self.ref_pa = ref_pa
         elif not self.steady:
             self.steady = ticks_diff(now_us, self.ref_at) >= _REFILL_STEADY_US  # latched: ticks wrap
-        self.ref_pa = ref_pa
         self._watch(now_us, p)
-        if p > self.cfg["max_pa"] and not self.faults & F_SENSOR:
+        if p > self.max_pa and not self.faults & F_SENSOR:
             self.faults |= F_OVER
         if self.faults & (F_OVER | _CLOSE | _VENT):
-            if self.mode == CONTROL:
-                self.ctl.reset()  # a pulse under a fault is no observation to learn from
-            self.timer.abort()
-            self.experiment.abort()
-            if self.faults & _CLOSE:
-                bits = CLOSED  # the reading, the loop or the air cannot be trusted: hold what is there
-            elif self.faults & _VENT:
-                bits = DISCHARGE  # a valve stuck open or a leak-in cannot be closed off: vent
-            else:
-                bits = DISCHARGE if p > self.cfg["max_pa"] else CLOSED  # over pressure: vent to the limit
-            self._drive(bits)
+            self._faulted(p)
             return self.out
+        if self.mode == CONTROL:
+            if self.feeds_supply:
+                self.ctl.supply_pa = supply_pa
+            bits = self.ctl.update(now_us, p, ref_pa)
+            if bits != self.out and bits:
+                self._refill(now_us, bits)
+        else:
+            bits = self._special(now_us, p)
+        if bits != self.out or self.hw_valve:
+            self._drive(bits)
+        return self.out
+
+    def _faulted(self, p):
+        # A latched fault overrides whatever runs: close, vent or vent to the limit.
+        if self.mode == CONTROL:
+            self.ctl.reset()  # a pulse under a fault is no observation to learn from
+        self.timer.abort()
+        self.experiment.abort()
+        if self.faults & _CLOSE:
+            bits = CLOSED  # the reading, the loop or the air cannot be trusted: hold what is there
+        elif self.faults & _VENT:
+            bits = DISCHARGE  # a valve stuck open or a leak-in cannot be closed off: vent
+        else:
+            bits = DISCHARGE if p > self.max_pa else CLOSED  # over pressure: vent to the limit
+        self._drive(bits)
+
+    def _special(self, now_us, p):
+        # A raw pulse (PULSE) or a calibration experiment (EXP) instead of the controller.
         if self.mode == PULSE:
             bits = self.timer.update(now_us)
             if self.timer.state == 0:
                 self.mode = CONTROL
                 self.ctl.reset()
-        elif self.mode == EXPERIMENT:
-            bits = self.experiment.update(now_us, p)
-            if self.experiment.phase == DONE:
-                self.exp_done = True
-                self.mode = CONTROL
-                self.ctl.reset()
-        else:
-            if self.controller_name == "inverse-plus":
-                self.ctl.supply_pa = supply_pa
-            bits = self.ctl.update(now_us, p, ref_pa)
-            if bits != self.out and bits:
-                self._refill(now_us, bits)
-        self._drive(bits)
-        return self.out
+            return bits
+        bits = self.experiment.update(now_us, p)
+        if self.experiment.phase == DONE:
+            self.exp_done = True
+            self.mode = CONTROL
+            self.ctl.reset()
+        return bits

@@ -54,13 +54,13 @@ class AnalogSSC:
         self.k_q12 = (range_pa << _Q12) // span  # Pa per count, 12 fractional bits
         self.fault_lo = full // 40
         self.fault_hi = full * 39 // 40
-        self.counts = 0
+        self.counts = 0  # the last raw reading (READ reports it)
         self.fault = False
 
     def read(self):
         c = self.adc.read_u16()
         self.counts = c
-        self.fault = c < self.fault_lo or c > self.fault_hi
+        self.fault = not self.fault_lo <= c <= self.fault_hi
         return ((c - self.lo) * self.k_q12) >> _Q12
 
 
@@ -72,8 +72,7 @@ class I2cSSC:
         self.address = address
         self.k_q12 = (range_pa << _Q12) // (_SSC_I2C_MAX - _SSC_I2C_MIN)
         self.buf = bytearray(2)  # overwritten by every read
-        self.counts = 0
-        self.status = 0
+        self.counts = 0  # the last raw reading (READ reports it)
         self.fault = False
         self.last = 0
 
@@ -84,10 +83,11 @@ class I2cSSC:
             self.fault = True
             return self.last
         b = self.buf
-        self.status = b[0] >> 6
-        self.counts = ((b[0] & 0x3F) << 8) | b[1]
-        self.fault = self.status >= 2 or not (_SSC_I2C_MIN // 2 <= self.counts <= 16383 - _SSC_I2C_MIN // 2)
-        self.last = ((self.counts - _SSC_I2C_MIN) * self.k_q12) >> _Q12
+        c = ((b[0] & 0x3F) << 8) | b[1]
+        self.counts = c
+        # status 2 or 3 (the top bit) is stale or diagnostic
+        self.fault = b[0] >= 0x80 or not _SSC_I2C_MIN // 2 <= c <= 16383 - _SSC_I2C_MIN // 2
+        self.last = ((c - _SSC_I2C_MIN) * self.k_q12) >> _Q12
         return self.last
 
 

@@ -32,6 +32,9 @@
 #             pulse's overshoot opens only for an error over twice the resolution; inside the
 #             dead zone nothing opens, except on a step whose error is within an eighth of the
 #             dead zone's edge (the shortest pulse lands that close).
+# Most ticks of a board are bookkeeping only: no pulse on, no decision, step, block end or
+# conclusion due.  update() runs those in a few lines and the full _update() on the others,
+# whose end (_plan) says until when the next ticks can be such (bit-exact: tests/core/test_plus.py).
 # Integers only; update() allocates nothing.
 
 from shared.adapt import Adapter
@@ -108,6 +111,9 @@ class InversePlus:
             band_pa = z // 7 * (_BAND_ECONOMY_32 if opts & ECONOMY else _BAND_FINE_32) // 32
         self.half_band = band_pa // 2
         self.ceiling_pa = safety.max_pa - (safety.max_pa >> 5)  # RESIDUAL closes a charge short of it
+        self.lo_pa = safety.min_pa  # readings the limits pass unchanged
+        self.hi_pa = safety.max_pa
+        self.small_moves = opts & (ECONOMY | TRACK) != 0  # reference moves below JUMP_PA are no steps
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
         # adaptation writes into the table: only a LUT read from a bytearray can take it
         self.adapter = Adapter(lut, adapt_step) if opts & ADAPT and isinstance(lut.data, bytearray) else None
@@ -123,6 +129,8 @@ class InversePlus:
     def reset(self):
         self.timer.abort()
         self.primed = False
+        self.boring = False  # the next ticks may take the short path of update() ...
+        self.wake = 0  # ... until this tick
         self.last_ref = 0
         self.next_decision = 0
         self.pulses = 0
@@ -293,40 +301,39 @@ class InversePlus:
     def _track(self, now_us, p_pa, ref_pa):
         # TRACK on a moving reference, every tick (see the header): a band around where the
         # reference will be once the valve has moved.
-        half = self.half_band
         if self.timer.state == PULSE:
-            v = self.timer.valve
-            run = self._at_close(p_pa)
-            fut = ref_pa + self.slope * self.close_lag_ms // 1000
-            # Half a band past the reference then, but no further than a quarter band past the
-            # extreme of a turn ahead: past it the reference comes back, and the pressure would
-            # sit on one side of it all the while.
-            if v == CHARGE:
-                goal = fut + half
-                if self.turn and self.slope > 0 and self.ext_pa + (half >> 1) < goal:
-                    goal = self.ext_pa + (half >> 1)
-                close = run >= goal
-            else:
-                goal = fut - half
-                if self.turn and self.slope < 0 and self.ext_pa - (half >> 1) > goal:
-                    goal = self.ext_pa - (half >> 1)
-                close = run <= goal
-            if close:
+            if self._track_close(p_pa, ref_pa):
                 self._close_now(now_us)
             else:
-                self.timer.start(now_us, v, 2 * self.period_us, 0)  # on until the band says close
+                self.timer.start(now_us, self.timer.valve, 2 * self.period_us, 0)  # on until the band says close
             return
         err = ref_pa + self.slope * self.open_lag_ms // 1000 - p_pa
-        if err >= half or err <= -half:
+        if err >= self.half_band or err <= -self.half_band:
             if self.phase == _RELAX:
                 self._conclude(now_us, False)
-            valve = CHARGE if err > 0 else DISCHARGE
-            self.timer.start(now_us, valve, 2 * self.period_us, 0)
+            self.timer.start(now_us, CHARGE if err > 0 else DISCHARGE, 2 * self.period_us, 0)
             self.clean = False  # its length is the band's, not the table's: no observation
             self.settled_ok = False
-            self.last_valve = valve
+            self.last_valve = self.timer.valve
             self.pulses += 1
             self.fresh = False
+
+    def _track_close(self, p_pa, ref_pa):
+        # Half a band past the reference once the valve has closed, but no further than a
+        # quarter band past the extreme of a turn ahead: past it the reference comes back, and
+        # the pressure would sit on one side of it all the while.
+        half = self.half_band
+        run = self._at_close(p_pa)
+        fut = ref_pa + self.slope * self.close_lag_ms // 1000
+        if self.timer.valve == CHARGE:
+            goal = fut + half
+            if self.turn and self.slope > 0 and self.ext_pa + (half >> 1) < goal:
+                goal = self.ext_pa + (half >> 1)
+            return run >= goal
+        goal = fut - half
+        if self.turn and self.slope < 0 and self.ext_pa - (half >> 1) > goal:
+            goal = self.ext_pa - (half >> 1)
+        return run <= goal
 
     def _base(self, p_pa):
         # The pressure a new pulse starts from: with RESIDUAL, where the last pulse's relaxation
@@ -340,7 +347,62 @@ class InversePlus:
         # An error (or change) of at least twice the table's resolution at p_pa.
         return (err if err > 0 else -err) >= 2 * self.lut.resolution_pa(p_pa, err)
 
+    def _rate(self, now_us, p_pa):
+        self.rate = (p_pa - self.rate_p) * 1000 // (ticks_diff(now_us, self.rate_at) // 1000)
+        self.rate_p = p_pa
+        self.rate_at = now_us
+
     def update(self, now_us, p_pa, ref_pa):
+        # The short path: what _update would do on a tick where nothing but the block sum and
+        # the rate moves.  waited and last_now wait for the next _update (sums of positive tick
+        # differences, saturated at the end, are the same either way).
+        if self.boring and ticks_diff(now_us, self.wake) < 0 and self.lo_pa <= p_pa <= self.hi_pa \
+                and 0 < self.n < _BLOCK - 1:
+            d = ref_pa - self.last_ref
+            if d == 0 or (self.small_moves and -JUMP_PA < d < JUMP_PA):
+                self.last_ref = ref_pa
+                self.n += 1
+                self.sum += p_pa
+                if ticks_diff(now_us, self.rate_at) >= _RATE_US:
+                    self._rate(now_us, p_pa)
+                return 0
+        bits = self._update(now_us, p_pa, ref_pa)
+        self._plan(now_us, bits)
+        return bits
+
+    def _plan(self, now_us, bits):
+        # After a full update: the short path holds while the valves stay closed with no limit
+        # in play, no pulse or tracking runs, and until the next decision or the end of the
+        # relaxation watch (waited reaching 4 settle times), whichever is first.
+        self.boring = bits == 0 and self.safety.state == 0 and not self.tracking and self.timer.state == 0
+        self.wake = self.next_decision
+        if self.phase == _RELAX:
+            left = 4 * self.lut.settle_us - self.waited
+            if left <= 0:
+                self.boring = False
+            elif ticks_diff(ticks_add(now_us, left), self.wake) < 0:
+                self.wake = ticks_add(now_us, left)
+
+    def _update(self, now_us, p_pa, ref_pa):
+        # The full tick, in parts that each keep a frame of at most 11 words (a larger one comes
+        # from the heap on every call: tools/frames.py).
+        self._books(now_us, p_pa)
+        if self._is_step(now_us, p_pa, ref_pa):
+            self._on_step(now_us, p_pa, ref_pa)
+            return self.safety.limit(now_us, p_pa, self.timer.valve)
+        decide = ticks_diff(now_us, self.next_decision) >= 0
+        if decide:
+            self.next_decision = ticks_add(now_us, self.period_us)
+            self._slope(ref_pa)
+        if self.tracking:
+            self._track(now_us, p_pa, ref_pa)
+        elif decide and self.timer.state != PULSE:
+            self._look(now_us, p_pa, ref_pa)
+        return self.safety.limit(now_us, p_pa, self.timer.valve)
+
+    def _books(self, now_us, p_pa):
+        # Every tick: the time since the last pulse closed, the pulse's end, the block means and
+        # the relaxation's conclusion, the pressure's rate, and RESIDUAL's ceiling.
         if self.primed:
             dt = ticks_diff(now_us, self.last_now)
             if dt > 0:
@@ -361,17 +423,18 @@ class InversePlus:
             self.rate_p = p_pa
             self.rate_at = now_us
         elif ticks_diff(now_us, self.rate_at) >= _RATE_US:
-            self.rate = (p_pa - self.rate_p) * 1000 // (ticks_diff(now_us, self.rate_at) // 1000)
-            self.rate_p = p_pa
-            self.rate_at = now_us
+            self._rate(now_us, p_pa)
         if (self.opts & RESIDUAL and self.timer.state == PULSE and self.timer.valve == CHARGE
                 and self._at_close(p_pa) >= self.ceiling_pa):
             # The pulse would carry the pressure over the safety ceiling before the wall has
             # taken the air in: close it here; the residual look tops up from where it settles.
             self.clean = False
             self._close_now(now_us)
+
+    def _is_step(self, now_us, p_pa, ref_pa):
+        # Whether the reference stepped (the first tick counts as one).
         d = ref_pa - self.last_ref
-        if self.opts & (ECONOMY | TRACK):
+        if self.small_moves:
             step = d >= JUMP_PA or d <= -JUMP_PA
         else:
             step = d != 0
@@ -387,61 +450,63 @@ class InversePlus:
             # is known, aims from the end.
             self.residual_due = True
             self.ref_then = ref_pa  # a jump, not a slope
-            step = False
-        if step:
-            self.tracking = False
-            self.slope = 0
-            self.accel = 0
-            self.turn = False
-            self.ref_then = ref_pa
-            self.look_ref = ref_pa
-            self.last_valve = 0
-            self.next_decision = ticks_add(now_us, self.period_us)
-            was = self.timer.state == PULSE
-            if was:
-                self.clean = False  # cut short: no observation
-            # The old pulse no longer fits the new reference: let it relax (the paper's controller
-            # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
-            relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
-            if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or relaxing):
-                self._close_now(now_us)
-            return self.safety.limit(now_us, p_pa, self.timer.valve)
-        decide = ticks_diff(now_us, self.next_decision) >= 0
-        if decide:
-            self.next_decision = ticks_add(now_us, self.period_us)
-            per_s = 1000000 // self.period_us
-            s = (self.slope + (ref_pa - self.ref_then) * per_s) >> 1
-            d = s - self.slope  # clamped (no reference turns this fast): d * per_s stays small
-            d = _DSLOPE_MAX if d > _DSLOPE_MAX else -_DSLOPE_MAX if d < -_DSLOPE_MAX else d
-            self.accel = (self.accel + d * per_s) >> 1
-            self.slope = s
-            self.ref_then = ref_pa
-            # A turn of the reference ahead (slowing down): when, and its extreme.
-            self.turn = False
-            if -_SLOPE_MAX < s < _SLOPE_MAX and s != 0 and self.accel != 0 and (s > 0) != (self.accel > 0):
-                t_ms = -s * 1000 // self.accel
-                if t_ms < _TURN_MS:
-                    self.turn = True
-                    self.ext_pa = ref_pa + s * t_ms // 2000
-            self.tracking = self.opts & TRACK != 0 and (self.slope > 100 or self.slope < -100)
-        if self.tracking:
-            self._track(now_us, p_pa, ref_pa)
-        elif decide and self.timer.state != PULSE:
-            if self.opts & RESIDUAL:
-                # One look per pulse, as soon as its end is known; after that, at rest, only
-                # for a reference that moved or an error twice the resolution (a leak).
-                # Looking again and again would chase the relaxation's tail with pulses
-                # whose own relaxation outlasts the step.
-                if self.residual_due and (self.phase == _REST or self.settled_ok
-                                          or self.waited >= self.settle_est_us):
-                    self.residual_due = False
-                    ready = True
-                else:
-                    ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(p_pa, ref_pa - p_pa))
-                self.look_ref = ref_pa
-            else:
-                ready = self.fresh or self.waited >= self.lut.settle_us
-            if ready:
-                base = self._base(p_pa)
-                self._fire(now_us, base, ref_pa - base, False)
-        return self.safety.limit(now_us, p_pa, self.timer.valve)
+            return False
+        return step
+
+    def _on_step(self, now_us, p_pa, ref_pa):
+        self.tracking = False
+        self.slope = 0
+        self.accel = 0
+        self.turn = False
+        self.ref_then = ref_pa
+        self.look_ref = ref_pa
+        self.last_valve = 0
+        self.next_decision = ticks_add(now_us, self.period_us)
+        was = self.timer.state == PULSE
+        if was:
+            self.clean = False  # cut short: no observation
+        # The old pulse no longer fits the new reference: let it relax (the paper's controller
+        # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
+        relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
+        if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or relaxing):
+            self._close_now(now_us)
+
+    def _slope(self, ref_pa):
+        # Every decision period: the reference's slope and acceleration, a turn ahead, and
+        # whether TRACK follows it.
+        per_s = 1000000 // self.period_us
+        s = (self.slope + (ref_pa - self.ref_then) * per_s) >> 1
+        d = s - self.slope  # clamped (no reference turns this fast): d * per_s stays small
+        d = _DSLOPE_MAX if d > _DSLOPE_MAX else -_DSLOPE_MAX if d < -_DSLOPE_MAX else d
+        self.accel = (self.accel + d * per_s) >> 1
+        self.slope = s
+        self.ref_then = ref_pa
+        # A turn of the reference ahead (slowing down): when, and its extreme.
+        self.turn = False
+        if -_SLOPE_MAX < s < _SLOPE_MAX and s != 0 and self.accel != 0 and (s > 0) != (self.accel > 0):
+            t_ms = -s * 1000 // self.accel
+            if t_ms < _TURN_MS:
+                self.turn = True
+                self.ext_pa = ref_pa + s * t_ms // 2000
+        self.tracking = self.opts & TRACK != 0 and (self.slope > 100 or self.slope < -100)
+
+    def _look(self, now_us, p_pa, ref_pa):
+        # A decision with no pulse on and no tracking: fire again if the error asks for it.
+        if self._ready(p_pa, ref_pa):
+            base = self._base(p_pa)
+            self._fire(now_us, base, ref_pa - base, False)
+
+    def _ready(self, p_pa, ref_pa):
+        if not self.opts & RESIDUAL:
+            return self.fresh or self.waited >= self.lut.settle_us
+        # One look per pulse, as soon as its end is known; after that, at rest, only for a
+        # reference that moved or an error twice the resolution (a leak).  Looking again and
+        # again would chase the relaxation's tail with pulses whose own relaxation outlasts
+        # the step.
+        if self.residual_due and (self.phase == _REST or self.settled_ok or self.waited >= self.settle_est_us):
+            self.residual_due = False
+            ready = True
+        else:
+            ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(p_pa, ref_pa - p_pa))
+        self.look_ref = ref_pa
+        return ready

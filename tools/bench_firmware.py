@@ -100,7 +100,7 @@ def pulse_error(board, world, ch, on_us):
         if ch.faults:
             raise RuntimeError("channel fault %s during the pulse" % ch.fault_text())
         now = time.ticks_us()
-        ch.tick(now, 0)
+        ch.tick(now)
         world.advance_ms()  # the tank moves (a reading that never moves is a frozen sensor)
         if world.pins.get(2) and opened is None:
             opened = now

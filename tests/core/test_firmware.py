@@ -170,7 +170,8 @@ def test_channel_tick_allocates_nothing():
     def ticks():
         t = world.t
         for k in range(3000):
-            ch.tick(t, 30000 if (k // 500) % 2 else 10000)
+            ch.reference.ref_pa = 30000 if (k // 500) % 2 else 10000
+            ch.tick(t)
             world.advance_ms()
             t = world.t
         return ch.out

@@ -11,7 +11,7 @@ from shared.lut import Lut
 from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
 from shared.valves import CHARGE, DISCHARGE
-from tests.core.fixtures import DE, E0, NE, locked, synthetic_blob, synthetic_cells, synthetic_dz
+from tests.core.fixtures import DE, E0, NE, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
 from shared.blob import build
 
 TICK = 1000
@@ -511,3 +511,51 @@ def test_plus_opts_by_name_and_their_errors():
             assert str(e).startswith(repr(bad) + ": use all, none, names from residual, track")
         else:
             assert False, bad
+
+
+def short_path_run(name, opts, force_full):
+    # A relaxing plant with sensor noise; steps, a creep, a ramp, a sine and a reading over the
+    # ceiling.  Returns the outputs and how many ticks ran the full update.
+    cfg = config({"plus_opts": opts, "max_pa": 45000})
+    ctl = make(name, cfg, Lut(bytearray(synthetic_blob())))
+    full = [0]
+    inner = ctl._update
+
+    def counted(now_us, p_pa, ref_pa):
+        full[0] += 1
+        return inner(now_us, p_pa, ref_pa)
+
+    ctl._update = counted
+    plant = RelaxingPlant(15000, 90, tau_ms=300)
+    noise = Lcg(7)
+    levels = (15000, 22000, 21000, 30000, 26000, 26200, 47000, 18000)
+    outs = []
+    now = ticks_add(0, -20000)  # across the tick wrap
+    for k in range(16000):
+        if k < 8000:
+            ref = levels[k // 1000]
+        elif k < 10000:
+            ref = 18000 + (k - 8000) // 10  # a creep of 1 Pa per 10 ms
+        elif k < 12000:
+            ref = 20000 + (k - 10000) * 5  # a ramp of 5 kPa/s
+        else:
+            ref = 25000 + (3000 if (k // 700) % 2 else -3000)
+        if force_full:
+            ctl.boring = False
+        out = ctl.update(now, plant.p + noise.below(61) - 30, ref)
+        plant.step(out)
+        outs.append(out)
+        now = ticks_add(now, TICK)
+    return outs, full[0]
+
+
+def test_the_short_path_of_update_changes_no_output():
+    # update() skips the full update on ticks where it would only keep books (the short path);
+    # forced to run it on every tick, the controllers give the same output on every tick.
+    for name, opts in (("inverse", 0), ("inverse-plus", ALL), ("inverse-plus", RESIDUAL | ADAPT),
+                       ("inverse-plus", 0)):
+        outs, full = short_path_run(name, opts, False)
+        want, all_full = short_path_run(name, opts, True)
+        assert all_full == len(want)
+        assert outs == want, (name, opts)
+        assert full < len(want) // 2, (name, opts, full)  # most ticks took the short path

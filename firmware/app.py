@@ -215,11 +215,12 @@ class Board:
             self._persist_idle(now_us)
         if self.pump is not None:
             self._pump_check()
-        self.server.poll(now_us)
+        if self.server.exp_channel >= 0 or self.server.stream_us:
+            self.server.poll(now_us)  # an EXP reply owed, or telemetry
         self.serial_in -= 1
         if self.serial_in <= 0:
             self.serial_in = SERIAL_TICKS
-            self._serve()
+            self._serve(now_us)
         if self.wdt is not None:
             self.wdt.feed()
 
@@ -234,8 +235,9 @@ class Board:
             return 0
         return supply
 
-    def _serve(self):
+    def _serve(self, now_us):
         # The bytes that have arrived, to the server (which replies through serial.write).
+        self.server.now = now_us  # the tick its replies are stamped with
         while self.serial.any():
             b = self.serial.read_byte()
             if b < 0:

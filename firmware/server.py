@@ -205,9 +205,9 @@ class Server:
 
     # -- output ----------------------------------------------------------------------------
     def poll(self, now_us):
-        # Called every loop: owed EXP replies and telemetry.  Kept small, with the replies built
-        # apart: a MicroPython function whose frame (locals and value stack) exceeds 11 words
-        # takes it from the heap on every call, and this one runs every tick.
+        # Called from the loop while an EXP reply is owed or telemetry streams.  Kept small, with
+        # the replies built apart: a MicroPython function whose frame (locals and value stack)
+        # exceeds 11 words takes it from the heap on every call, and this one runs every tick.
         self.now = now_us
         if self.exp_channel >= 0:
             self._exp_poll()

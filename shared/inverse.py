@@ -3,7 +3,7 @@
 # decision period, an idle and settled loop fires again if the error is above the table's
 # resolution at that pressure (the lookup returns 0 inside the dead zone).  No gains.
 # Between decisions, with the valves closed and no limit in play, a tick changes nothing:
-# update() returns at once until the next decision or the end of the timer's wait (_plan).
+# update() returns at once until the next decision or the end of the timer's wait.
 
 from shared.compat import ticks_add, ticks_diff
 from shared.pulse import IDLE, PulseTimer

@@ -360,7 +360,8 @@ class InversePlus:
                 and 0 < self.n < _BLOCK - 1:
             d = ref_pa - self.last_ref
             if d == 0 or (self.small_moves and -JUMP_PA < d < JUMP_PA):
-                self.last_ref = ref_pa
+                if d:
+                    self.last_ref = ref_pa
                 self.n += 1
                 self.sum += p_pa
                 if ticks_diff(now_us, self.rate_at) >= _RATE_US:

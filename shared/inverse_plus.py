@@ -73,6 +73,14 @@ def parse_opts(text):
         opts = opts & ~bit if drop else opts | bit
     return opts
 
+# Where the numbers come from.  Measured on the rig: the settle wait (the table's, then learned
+# per pulse), the resolution at each pressure (the table's dead zone), the calibration supply.
+# Integer-range guards: _BIG_PA, _SLOPE_MAX, _DSLOPE_MAX, _LONG_US.  Chosen on the default
+# plants (paper-0.6 and paper-0.9, with the paper plan's tables) and not yet derived from a
+# calibration (issue #22): JUMP_PA, _BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA, _RATE_US, _TURN_MS,
+# the band factors _BAND_*_32 (with the fast plan's true dead zone they give a band of 0.4 kPa
+# at 0.9 mm, where the paper plan's gave 7.6), and the valve lags (open_lag_us, close_lag_us:
+# the paper's valves, a 4 or 6 ms delay and a 2 ms stroke).
 JUMP_PA = const(500)  # a reference change this large within one tick is a step
 _BLOCK = const(50)  # settle detection: means over blocks of this many samples ...
 _QUIET_PA_S = const(150)  # ... that differ by less than this slope, _QUIET_BLOCKS times in a row,

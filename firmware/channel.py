@@ -236,18 +236,22 @@ class Channel:
         elif self.spikes:
             self.spikes -= 1
         self.step_pa = d1
-        if self.out == CLOSED:
-            # both valves closed (most ticks): a run of identical readings counts only toward
-            # _FROZEN_CLOSED; then the leak and drain windows
-            if p == self.last_p:
-                self.same += 1
-                self.same_working = 0
-                if self.same >= _FROZEN_CLOSED:
-                    self.faults |= F_FROZEN
-            else:
-                self.same = 0
-                self.same_working = 0
-                self.last_p = p
+        closed = self.out == CLOSED
+        working = not closed and ((self.out == DISCHARGE and p > _STUCK_MIN_PA)
+                                  or (self.out == CHARGE and p < self.max_pa >> 1))
+        if p == self.last_p:
+            self.same += 1
+            # counted apart from the valve's start: a live sensor's quiet run at rest (10 and more
+            # repeats are common) must not carry into the valve's first milliseconds
+            self.same_working = self.same_working + 1 if working else 0
+            if (self.same_working >= _FROZEN_OPEN or self.same >= _FROZEN_CLOSED
+                    or (working and self.same >= _FROZEN_RUN)):
+                self.faults |= F_FROZEN
+        else:
+            self.same = 0
+            self.same_working = 0
+            self.last_p = p
+        if closed:
             if self.was_open:
                 self.was_open = False
                 self.rested = False
@@ -269,18 +273,6 @@ class Channel:
             self.moved_at = now_us
             self.moved_pa = p
             return
-        working = (self.out == DISCHARGE and p > _STUCK_MIN_PA) or (self.out == CHARGE and p < self.max_pa >> 1)
-        if p == self.last_p:
-            self.same += 1
-            # counted apart from the valve's start: a live sensor's quiet run at rest (10 and more
-            # repeats are common) must not carry into the valve's first milliseconds
-            self.same_working = self.same_working + 1 if working else 0
-        else:
-            self.same = 0
-            self.same_working = 0
-            self.last_p = p
-        if self.same_working >= _FROZEN_OPEN or self.same >= _FROZEN_CLOSED or (working and self.same >= _FROZEN_RUN):
-            self.faults |= F_FROZEN
         self.was_open = True
         d = p - self.moved_pa
         if d > _STUCK_PA or d < -_STUCK_PA or not working:

@@ -7,6 +7,7 @@
 
 from shared.compat import ticks_add, ticks_diff
 from shared.pulse import IDLE, PulseTimer
+from shared.safety import OK
 from shared.valves import CHARGE, DISCHARGE
 
 PERIOD_US = 10000  # the paper's 10 ms decision period
@@ -47,7 +48,7 @@ class Inverse:
         # Closed, no limit in play, the timer idle or waiting: nothing changes before the next
         # decision or the wait's end, whichever is first.
         t = self.timer
-        self.boring = bits == 0 and self.safety.state == 0 and t.valve == 0
+        self.boring = bits == 0 and self.safety.state == OK and t.valve == 0
         self.wake = self.next_decision
         if t.state != IDLE and ticks_diff(t.deadline, self.wake) < 0:
             self.wake = t.deadline

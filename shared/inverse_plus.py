@@ -40,7 +40,8 @@
 from shared.adapt import Adapter
 from shared.blob import meta_dict
 from shared.compat import const, ticks_add, ticks_diff
-from shared.pulse import PULSE, PulseTimer
+from shared.pulse import IDLE, PULSE, PulseTimer
+from shared.safety import OK
 from shared.supply import SCALE_ONE, scale
 from shared.valves import CHARGE, DISCHARGE
 
@@ -383,7 +384,7 @@ class InversePlus:
         # After a full update: the short path holds while the valves stay closed with no limit
         # in play, no pulse or tracking runs, and until the next decision or the end of the
         # relaxation watch (waited reaching 4 settle times), whichever is first.
-        self.boring = bits == 0 and self.safety.state == 0 and not self.tracking and self.timer.state == 0
+        self.boring = bits == 0 and self.safety.state == OK and not self.tracking and self.timer.state == IDLE
         self.wake = self.next_decision
         if self.phase == _RELAX:
             left = 4 * self.lut.settle_us - self.waited

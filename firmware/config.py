@@ -143,7 +143,7 @@ def check(doc, boards):
         if c["controller"] not in CONTROLLERS:
             raise ConfigError("%s.controller: must be one of %s" % (where, "|".join(CONTROLLERS)))
         try:
-            c["plus_opts"] = parse_opts(_get(ch, "plus_opts", where, str, "all", False))
+            c["plus_opts"] = parse_opts(_get(ch, "plus_opts", where, str, "default", False))
         except ValueError as e:
             raise ConfigError("%s.plus_opts: %s" % (where, e))
         c["reference"] = _reference(_get(ch, "reference", where, dict, {}, False), where + ".reference", board,

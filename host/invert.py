@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host.plans import SHORT_MOVE_PA
 from shared.blob import build
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -181,7 +182,9 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
         if d[-1] <= max(d[0], 0.0) + 200.0:
             continue  # no on-time changes the pressure here (deflation at 0 kPa, say)
         d = np.maximum(d, 0.0) + np.arange(len(d)) * 1e-3  # strictly increasing for the inverse
-        dead[g] = d[0]
+        # The smallest change the plan counts as the valve's: below it a pulse moves the
+        # pressure by the sensor's noise, and an error that small is no error.
+        dead[g] = max(d[0], SHORT_MOVE_PA)
         inside = pchip(errors, d, t)
         slope = (t[-1] - t[-2]) / max(d[-1] - d[-2], 1e-3)
         beyond = np.minimum(t[-1] + (errors - d[-1]) * slope, t_max_us)

@@ -5,7 +5,7 @@
 
 from shared.hysteresis import Hysteresis
 from shared.inverse import PERIOD_US, Inverse
-from shared.inverse_plus import ALL, InversePlus
+from shared.inverse_plus import ALL, DEFAULT, InversePlus
 from shared.safety import Safety
 from shared.valves import CLOSED
 
@@ -18,7 +18,7 @@ DEFAULTS = {
     "period_us": PERIOD_US,
     "band_infl_pa": 14420,
     "band_defl_pa": 6560,
-    "plus_opts": ALL,  # inverse-plus: the refinements switched on (bits of shared/inverse_plus.py)
+    "plus_opts": DEFAULT,  # inverse-plus: the refinements switched on (bits of shared/inverse_plus.py)
     "band_pa": 0,  # inverse-plus TRACK: band around a moving reference (0: from the table)
     "open_lag_us": 5000,  # ... and the valves' lags it allows for: command to flow,
     "close_lag_us": 7000,  # ... and command to no flow

@@ -1,16 +1,18 @@
 # inverse-plus: the paper's inverse controller with five refinements, each one bit of `opts`
-# so that its effect can be measured alone (the ablation in BENCHMARKS.md).
+# so that its effect can be measured alone (the ablation in BENCHMARKS.md).  DEFAULT leaves
+# TRACK off: across the zoo it helps on slow walls and makes see-saws on fast valves.
 #   RESIDUAL  after a pulse, wait the settle time learned from the pulses so far (the time the
 #             pressure took to stop moving), not the calibration's fixed wait, or only until
 #             the relaxation's end can be extrapolated (1 s), then correct once more if the
 #             error exceeds the table's resolution at that pressure, aiming from where the
 #             last pulse's relaxation ends, not from the reading still on its way.  A step
-#             smaller than twice the resolution that comes before that end is known waits for
-#             this look.  A charge whose pressure, run on until the valve has closed, would
+#             smaller than twice the resolution that comes before that end is known, after a
+#             reference held for a settle time, waits for this look.  A charge whose pressure, run on until the valve has closed, would
 #             pass the safety ceiling less 1/32 closes there, and the look tops up from where
 #             it settles.  At rest it follows a creeping reference and tops up a leak (twice
 #             the resolution).
-#   TRACK     on a moving reference (slope from the reference itself), every tick: open the
+#   TRACK     reference moves below JUMP_PA per tick are not steps but a slope (a chirp does
+#             not fire every tick).  On a moving reference, every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference
 #             will be when the valve has opened (open_lag_us ahead), and close it once the
 #             pressure, run on at its present rate until the valve has closed (close_lag_us),
@@ -27,8 +29,7 @@
 #             it has; not from changes within twice the dead zone (the valve's opening).
 #   SUPPLY    charge on-times scaled by the flow at the calibration supply over the flow at
 #             the present one (shared/supply.py); set supply_pa before update(), 0 = unknown.
-#   ECONOMY   reference moves below JUMP_PA per tick are not steps (a chirp does not fire
-#             every tick); TRACK's band is the wider one; the valve that undoes the last
+#   ECONOMY   TRACK's band is the wider one; the valve that undoes the last
 #             pulse's overshoot opens only for an error over twice the resolution; inside the
 #             dead zone nothing opens, except on a step whose error is within an eighth of the
 #             dead zone's edge (the shortest pulse lands that close).
@@ -51,14 +52,17 @@ ADAPT = const(4)
 SUPPLY = const(8)
 ECONOMY = const(16)
 ALL = const(31)
+DEFAULT = const(29)  # ALL but TRACK: it helps on a slow wall and hurts elsewhere (docs/controllers.md)
 OPTION_NAMES = (("residual", RESIDUAL), ("track", TRACK), ("adapt", ADAPT), ("supply", SUPPLY),
                 ("economy", ECONOMY))
 
 
 def parse_opts(text):
-    # 'all', 'none', names joined by ',', or '-name,...' to drop some from all; ValueError else.
-    # The simulator's --plus-opts and the board config's plus_opts both read it.
-    if text in ("all", ""):
+    # 'default', 'all', 'none', names joined by ',', or '-name,...' to drop some from all;
+    # ValueError else.  The simulator's --plus-opts and the board config's plus_opts read it.
+    if text in ("default", ""):
+        return DEFAULT
+    if text == "all":
         return ALL
     if text == "none":
         return 0
@@ -69,7 +73,7 @@ def parse_opts(text):
     for p in parts:
         bit = names.get(p.lstrip("-"))
         if bit is None or p.startswith("-") != drop:
-            raise ValueError("%r: use all, none, names from %s, or -name,... to drop some"
+            raise ValueError("%r: use default, all, none, names from %s, or -name,... to drop some"
                              % (text, ", ".join(n for n, _ in OPTION_NAMES)))
         opts = opts & ~bit if drop else opts | bit
     return opts
@@ -122,7 +126,7 @@ class InversePlus:
         self.ceiling_pa = safety.max_pa - (safety.max_pa >> 5)  # RESIDUAL closes a charge short of it
         self.lo_pa = safety.min_pa  # readings the limits pass unchanged
         self.hi_pa = safety.max_pa
-        self.small_moves = opts & (ECONOMY | TRACK) != 0  # reference moves below JUMP_PA are no steps
+        self.small_moves = opts & TRACK != 0  # reference moves below JUMP_PA are no steps
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
         # adaptation writes into the table: only a LUT read from a bytearray can take it
         self.adapter = Adapter(lut, adapt_step) if opts & ADAPT and isinstance(lut.data, bytearray) else None
@@ -176,6 +180,8 @@ class InversePlus:
         self.settled_ok = False  # ... known, and no pulse since
         self.residual_due = False  # RESIDUAL has yet to look at the last pulse's outcome
         self.look_ref = 0  # the reference when RESIDUAL last looked
+        self.rows = False  # the reference has made a small step since reset ...
+        self.row_at = 0  # ... last at this tick
 
     # -- settle detection, learning, adaptation ------------------------------------------------
     def _block(self, now_us, p_pa):
@@ -231,8 +237,10 @@ class InversePlus:
         # quiet one took, and adapt from a clean one whose end is measured or extrapolated.
         self.phase = _REST
         if quiet:
-            took = self.waited
-            self.settle_est_us += (took - self.settle_est_us) >> 2
+            if self.clean and self._far(self.p0_pa, self.mean_pa - self.p0_pa):
+                # only a pulse that moved the pressure from a known start says how long a
+                # relaxation takes (one within the sensor's noise is quiet at once)
+                self.settle_est_us += (self.waited - self.settle_est_us) >> 2
             self.settled_pa = self.mean_pa
             self.settled_ok = True
         if self.clean and self.settled_ok and self.adapter is not None:
@@ -453,8 +461,15 @@ class InversePlus:
             self.primed = True
             self.ref_then = ref_pa
         self.last_ref = ref_pa
-        if (step and self.opts & RESIDUAL and self.phase == _RELAX and not self.settled_ok
-                and not self.timer.state and not self._far(p_pa, d)):
+        if not (step and self.opts & RESIDUAL) or self._far(p_pa, d):
+            return step
+        # A small step within a settle time of the last is a row of a staircase or a ramp: the
+        # rows fire as they come, as the paper's controller fires them (waiting for each
+        # relaxation's end would leave the ramp behind).
+        row = self.rows and ticks_diff(now_us, self.row_at) < self.lut.settle_us
+        self.rows = True
+        self.row_at = now_us
+        if not row and self.phase == _RELAX and not self.settled_ok and not self.timer.state:
             # A small step while the last pulse still relaxes to an end not yet known: the
             # reading would aim it from the wrong place; the residual look, due once that end
             # is known, aims from the end.

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from shared.controllers import config, make
 from shared.hysteresis import TABLE_I_BANDS_PA
-from shared.inverse_plus import ALL, parse_opts
+from shared.inverse_plus import DEFAULT, parse_opts
 from shared.lut import Lut
 from sim import loop, metrics, oracle, signals
 from sim.cache import cached, plant_files
@@ -67,7 +67,7 @@ def calibrated_lut(orifice, spec, args, log=None):
 
 
 def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=None, bands=None, trace_path=None,
-             log=None, plus_opts=ALL, ss_after_pulses=0):
+             log=None, plus_opts=DEFAULT, ss_after_pulses=0):
     """Run one closed loop; returns (metrics dict, run records)."""
     orifice, spec = canonical(orifice, spec)
     sig = signals.get(signal) if isinstance(signal, str) else signal
@@ -133,8 +133,8 @@ def main(argv=None):
     add_plant_options(ap)
     ap.add_argument("--lut", help="LUT blob for inverse(-plus), e.g. calibrated on another plant "
                     "(default: calibrate this plant first)")
-    ap.add_argument("--plus-opts", default="all", help="inverse-plus refinements: all | none | "
-                    "residual,track,adapt,supply,economy | -name,... (all but those)")
+    ap.add_argument("--plus-opts", default="default", help="inverse-plus refinements: default (all "
+                    "but track) | all | none | residual,track,adapt,supply,economy | -name,... (all but those)")
     ap.add_argument("--repeat", type=int, default=1, help="run a step signal N times over (drift studies)")
     ap.add_argument("--ss-after-pulses", type=int, default=0, metavar="N",
                     help="SS RMSE only over samples after the Nth valve opening")

@@ -5,7 +5,7 @@ import math
 import numpy as np
 
 from host.invert import SECANT_PA, errors_pa, extend, forward_grid, invert_valve, pava, rows_pa
-from host.plans import PAPER_PRESSURES_PA, FastPlan
+from host.plans import PAPER_PRESSURES_PA, SHORT_MOVE_PA, FastPlan
 from host.rig import Sample
 from shared.valves import CHARGE, DISCHARGE
 
@@ -165,3 +165,14 @@ def test_a_jump_seen_only_at_a_paper_pressure_is_refined():
     samples += [sample(DISCHARGE, t, 35000, -27000 if t == 5000000 else -20000) for t in plan.base]
     ladder = plan._ladder(samples, DISCHARGE)
     assert [t for t in ladder if 4000000 < t < 5000000], ladder
+
+
+def test_a_row_whose_shortest_pulse_moved_nothing_keeps_the_plans_smallest_move_as_its_dead_zone():
+    # The fast plan bisects below the shortest pulse that moves the pressure: those pulses change
+    # it by the sensor's noise.  Errors that small get no pulse, or a valve would chase noise.
+    times = (2000, 3000, 5000, 10000, 20000)
+    samples = [sample(CHARGE, t, p0, 0 if t == 2000 else 40 * t / 1000 + 200)
+               for t in times for p0 in range(0, 55001, 2500)]
+    table = invert_valve(samples, CHARGE, 1000000)
+    assert np.all(table.dead_zone_pa == SHORT_MOVE_PA)
+    assert SHORT_MOVE_PA < 200 + 40 * 3  # the next rung's change lies above it

@@ -2,7 +2,7 @@
 
 from binascii import crc32, hexlify
 
-from shared.inverse_plus import ALL, ECONOMY
+from shared.inverse_plus import ALL, DEFAULT, ECONOMY
 from shared.lut import Lut
 from shared.protocol import parse_reply
 from tests.core.fakes import CONFIG, World, ask, boot, read_line, run_ms
@@ -100,7 +100,7 @@ def test_bad_config_reports_and_stays_safe():
                          (CONFIG.replace('"discharge_pin": 3', '"discharge_pin": 2'), "already used"),
                          (CONFIG.replace('"max_kpa": 80.0', '"max_kpa": "high"'), "must be a number"),
                          (CONFIG.replace('"controller": "inverse"', '"controller": "inverse-plus", "plus_opts": "turbo"'),
-                          "channels[0].plus_opts: 'turbo': use all, none")):
+                          "channels[0].plus_opts: 'turbo': use default, all, none")):
         board, world, serial = boot(text, synthetic_blob())
         assert any(needle in ln for ln in serial.lines), (needle, serial.lines)
         ok, kind, f = reply(ask(board, world, serial, "STATUS"))
@@ -109,7 +109,7 @@ def test_bad_config_reports_and_stays_safe():
 
 
 def test_config_switches_inverse_plus_refinements_per_channel():
-    for opts, want in (("", ALL), ('"plus_opts": "-economy", ', ALL & ~ECONOMY), ('"plus_opts": "none", ', 0)):
+    for opts, want in (("", DEFAULT), ('"plus_opts": "-economy", ', ALL & ~ECONOMY), ('"plus_opts": "none", ', 0)):
         text = CONFIG.replace('"controller": "inverse"', opts + '"controller": "inverse-plus"')
         board, world, serial = boot(text, synthetic_blob())
         assert board.channels[0].ctl.opts == want, (opts, board.channels[0].ctl.opts)

@@ -6,7 +6,7 @@ from shared.adapt import NONMONO, OUTSIDE, Adapter
 from shared.blob import reseal
 from shared.compat import ticks_add
 from shared.controllers import config, make
-from shared.inverse_plus import ADAPT, ALL, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
+from shared.inverse_plus import ADAPT, ALL, DEFAULT, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
 from shared.lut import Lut
 from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
@@ -85,6 +85,15 @@ def test_no_options_is_the_papers_controller():
     b = run(plus(0), Plant(20000), ref_of, 9000)
     assert a == b
     assert a.count(CHARGE) > 0 and a.count(DISCHARGE) > 0
+
+
+def test_residual_learns_no_settle_time_from_pulses_that_moved_nothing():
+    # Pulses that leave the pressure where it was (a valve that does not open, a change within
+    # the sensor's noise) are quiet at once: they say nothing of how long a relaxation takes.
+    ctl = plus(RESIDUAL)
+    run(ctl, Plant(20000, 0), lambda k: 20000 if k < 10 else 28000, 9000)
+    assert ctl.pulses >= 3
+    assert ctl.settle_est_us == ctl.lut.settle_us
 
 
 def test_residual_learns_a_settle_time_shorter_than_the_calibrations():
@@ -168,6 +177,25 @@ def test_a_small_step_while_the_last_pulse_relaxes_waits_for_its_end():
     assert abs(plant.settled() - 26500) < ctl.lut.resolution_pa(26500, 1)
 
 
+def test_residual_follows_a_staircase_ramp_as_closely_as_the_papers_controller():
+    # A ramp written as 100 Pa rows every 10 ms: each row is a small step while the last pulse
+    # relaxes.  Deferring each to the residual look left the ramp 3.6 kPa behind on average.
+    def ramp(k):
+        return 20000 if k < 10 else min(30000, 20000 + 100 * ((k - 10) // 10))
+
+    lag = []
+    for opts in (0, RESIDUAL, DEFAULT):
+        ctl = plus(opts)
+        plant = RelaxingPlant(20000, 100, 300)
+        now = err = 0
+        for k in range(1010):
+            plant.step(ctl.update(now, plant.p, ramp(k)))
+            err += abs(ramp(k) - plant.p)
+            now = ticks_add(now, TICK)
+        lag.append(err // 1010)
+    assert lag[1] <= lag[0] * 11 // 10 and lag[2] <= lag[0] * 11 // 10, lag
+
+
 def test_residual_closes_a_charge_short_of_the_ceiling_and_tops_up_from_there():
     # A step to just under the safety ceiling (30 kPa here): the one pulse's transient would
     # run over it (the safety layer would vent; a board latches an 'over' fault).  RESIDUAL
@@ -229,15 +257,17 @@ def test_track_does_not_wait_for_relaxation_on_a_ramp():
     assert abs(ramp(1400) - p.p) < 6000  # it kept up with the ramp
 
 
-def test_economy_ignores_reference_creep_below_a_step():
+def test_track_reads_reference_creep_below_a_step_as_a_slope_and_without_it_each_move_is_a_step():
     def creep(k):
-        return 20000 + 30 * k  # never JUMP_PA in one tick
+        return 20000 + 30 * k  # never JUMP_PA in one tick: 30 kPa/s
 
     paper = plus(0)
     eco = plus(ECONOMY)
-    run(paper, Plant(20000), creep, 300)
-    run(eco, Plant(20000), creep, 300)
-    assert eco.pulses <= 1 < paper.pulses
+    track = plus(TRACK)
+    for ctl in (paper, eco, track):
+        run(ctl, Plant(20000), creep, 300)
+    assert paper.pulses > 1 and eco.pulses > 1
+    assert track.tracking and abs(track.slope - 30000) < 3000, track.slope
 
 
 def test_economy_does_not_undo_a_small_overshoot():
@@ -502,13 +532,14 @@ def test_a_long_rest_does_not_stall_tracking():
 
 
 def test_plus_opts_by_name_and_their_errors():
-    assert parse_opts("all") == ALL and parse_opts("") == ALL and parse_opts("none") == 0
+    assert parse_opts("all") == ALL and parse_opts("none") == 0
+    assert parse_opts("") == parse_opts("default") == DEFAULT == ALL & ~TRACK
     assert parse_opts("track,economy") == TRACK | ECONOMY and parse_opts("-adapt") == ALL & ~ADAPT
     for bad in ("fast", "track,-adapt", "track,"):
         try:
             parse_opts(bad)
         except ValueError as e:
-            assert str(e).startswith(repr(bad) + ": use all, none, names from residual, track")
+            assert str(e).startswith(repr(bad) + ": use default, all, none, names from residual, track")
         else:
             assert False, bad
 

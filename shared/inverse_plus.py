@@ -1,6 +1,7 @@
 # inverse-plus: the paper's inverse controller with five refinements, each one bit of `opts`
 # so that its effect can be measured alone (the ablation in BENCHMARKS.md).  DEFAULT leaves
-# TRACK off: across the zoo it helps on slow walls and makes see-saws on fast valves.
+# TRACK and ECONOMY off: across the zoo TRACK helps on slow walls and makes see-saws on fast
+# valves, and ECONOMY's shortest pulses cost chirps and ramps up to 1.5x inverse's RMSE.
 #   RESIDUAL  after a pulse, wait the settle time learned from the pulses so far (the time the
 #             pressure took to stop moving), not the calibration's fixed wait, or only until
 #             the relaxation's end can be extrapolated (1 s), then correct once more if the
@@ -52,7 +53,7 @@ ADAPT = const(4)
 SUPPLY = const(8)
 ECONOMY = const(16)
 ALL = const(31)
-DEFAULT = const(29)  # ALL but TRACK: it helps on a slow wall and hurts elsewhere (docs/controllers.md)
+DEFAULT = const(13)  # RESIDUAL | ADAPT | SUPPLY: what helps across the zoo (docs/controllers.md)
 OPTION_NAMES = (("residual", RESIDUAL), ("track", TRACK), ("adapt", ADAPT), ("supply", SUPPLY),
                 ("economy", ECONOMY))
 

@@ -533,7 +533,7 @@ def test_a_long_rest_does_not_stall_tracking():
 
 def test_plus_opts_by_name_and_their_errors():
     assert parse_opts("all") == ALL and parse_opts("none") == 0
-    assert parse_opts("") == parse_opts("default") == DEFAULT == ALL & ~TRACK
+    assert parse_opts("") == parse_opts("default") == DEFAULT == RESIDUAL | ADAPT | SUPPLY
     assert parse_opts("track,economy") == TRACK | ECONOMY and parse_opts("-adapt") == ALL & ~ADAPT
     for bad in ("fast", "track,-adapt", "track,"):
         try:

@@ -7,8 +7,9 @@
 #             the relaxation's end can be extrapolated (1 s), then correct once more if the
 #             error exceeds the table's resolution at that pressure, aiming from where the
 #             last pulse's relaxation ends, not from the reading still on its way.  A step
-#             smaller than twice the resolution that comes before that end is known, after a
-#             reference held for a settle time, waits for this look.  A charge whose pressure, run on until the valve has closed, would
+#             smaller than twice the resolution that comes before that end is known waits for
+#             this look, unless it comes within a settle time of the last such step (a row of
+#             a staircase).  A charge whose pressure, run on until the valve has closed, would
 #             pass the safety ceiling less 1/32 closes there, and the look tops up from where
 #             it settles.  At rest it follows a creeping reference and tops up a leak (twice
 #             the resolution).

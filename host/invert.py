@@ -36,6 +36,7 @@ FAR_PA = 7500  # on-time, and past its first or last takes the nearest samples u
 SECANT_PA = 2000  # a slope to extrapolate along spans at least this much (noise stays small)
 UNREACHABLE_PA = 65535
 SATURATED_PA = 200  # a row's change that grows less than this has stopped growing
+LAG_DP_PA = 2000  # charges this large tell how far the pressure runs ahead of the wall
 
 
 class InversionError(ValueError):
@@ -225,6 +226,15 @@ def check_monotone(samples):
                                  f"({rising} rows rise, {falling} fall); is the supply off, or is there a leak?")
 
 
+def overshoot_pct(samples):
+    """How far a charge's pressure peaks past where it settles, in % of its settled change: the
+    median over clean charges of at least LAG_DP_PA (smaller ones are the valve's transient and
+    the sensor's noise).  None without such charges.  inverse-plus reads it (shared/inverse_plus.py)."""
+    vals = [(s.p_peak_pa - s.p_after_pa) * 100 / (s.p_after_pa - s.p_before_pa) for s in samples
+            if s.valve == CHARGE and not s.status and s.p_after_pa - s.p_before_pa >= LAG_DP_PA]
+    return int(round(float(np.median(vals)))) if vals else None
+
+
 def settle_ms(samples):
     """The settle wait the controller should use: the 90th percentile of the measured ones."""
     vals = [s.settle_ms for s in samples if not s.status & CLIPPED]
@@ -245,5 +255,7 @@ def build_blob(samples, t_max_us, meta, p_axis=P_AXIS, e_axis=E_AXIS):
         dz = np.clip(np.ceil(t.dead_zone_pa), 0, UNREACHABLE_PA).astype(int)
         packed.append((t.valve, p_axis[0], p_axis[1], e_axis[0], e_axis[1], int(-(-t_max_us // unit)),
                        [int(x) for x in units.ravel()], [int(x) for x in dz]))
+    ov = overshoot_pct(samples)
+    meta = dict(meta) if ov is None else dict(meta, overshoot_pct=ov)
     text = "\n".join(f"{k}={v}" for k, v in meta.items())
     return build(packed, unit, min(65535, settle_ms(samples)), text), tables

@@ -1,7 +1,8 @@
 # inverse-plus: the paper's inverse controller with five refinements, each one bit of `opts`
-# so that its effect can be measured alone (the ablation in BENCHMARKS.md).  DEFAULT leaves
-# TRACK and ECONOMY off: across the zoo TRACK helps on slow walls and makes see-saws on fast
-# valves, and ECONOMY's shortest pulses cost chirps and ramps up to 1.5x inverse's RMSE.
+# so that its effect can be measured alone (the ablation in BENCHMARKS.md).  DEFAULT turns
+# TRACK and ECONOMY on only where the calibration saw a wall that lags the gas (AUTO, below):
+# across the zoo they help there, and elsewhere TRACK makes see-saws on fast valves and
+# ECONOMY's shortest pulses cost chirps and ramps up to 1.5x inverse's RMSE.
 #   RESIDUAL  after a pulse, wait the settle time learned from the pulses so far (the time the
 #             pressure took to stop moving), not the calibration's fixed wait, or only until
 #             the relaxation's end can be extrapolated (1 s), then correct once more if the
@@ -54,7 +55,8 @@ ADAPT = const(4)
 SUPPLY = const(8)
 ECONOMY = const(16)
 ALL = const(31)
-DEFAULT = const(13)  # RESIDUAL | ADAPT | SUPPLY: what helps across the zoo (docs/controllers.md)
+AUTO = const(32)  # TRACK and ECONOMY too, if the table's calibration saw a lagging wall
+DEFAULT = const(45)  # RESIDUAL | ADAPT | SUPPLY | AUTO: what helps across the zoo (docs/controllers.md)
 OPTION_NAMES = (("residual", RESIDUAL), ("track", TRACK), ("adapt", ADAPT), ("supply", SUPPLY),
                 ("economy", ECONOMY))
 
@@ -92,6 +94,11 @@ def parse_opts(text):
 # settle detection (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA) and RESIDUAL's ceiling (_RATE_US,
 # close_lag_us) are in DEFAULT, judged on the zoo (BENCHMARKS.md).
 JUMP_PA = const(500)  # a reference change this large within one tick is a step
+# A charge's peak past its settled end, in % of the change (the blob's overshoot_pct, measured
+# by the calibration: host/invert.py): 2-69 % on every zoo member, 151-188 % on the slow walls,
+# whose pressure runs ahead of a wall that lags by seconds.  Past the change itself, a reading
+# misleads table pulses, and TRACK's feedback on the pressure follows better (AUTO).
+_LAGGING_PCT = const(100)
 _BLOCK = const(50)  # settle detection: means over blocks of this many samples ...
 _QUIET_PA_S = const(150)  # ... that differ by less than this slope, _QUIET_BLOCKS times in a row,
 _QUIET_BLOCKS = const(4)  # mean "settled" (a turning point of the relaxation is quiet only briefly)
@@ -110,11 +117,22 @@ _REST = const(0)
 _RELAX = const(1)
 
 
+def _meta_int(meta, key):
+    # A whole number from the blob's metadata; 0 when absent or not a number (an older table).
+    try:
+        return int(meta.get(key, "0"))
+    except ValueError:
+        return 0
+
+
 class InversePlus:
     def __init__(self, lut, safety, opts=ALL, period_us=10000, band_pa=0, open_lag_us=5000, close_lag_us=7000,
                  adapt_step=64):
         self.lut = lut
         self.safety = safety
+        meta = meta_dict(lut.header["meta"])
+        if opts & AUTO:
+            opts = opts & ~AUTO | (TRACK | ECONOMY if _meta_int(meta, "overshoot_pct") >= _LAGGING_PCT else 0)
         self.opts = opts
         self.period_us = period_us
         self.open_lag_ms = open_lag_us // 1000
@@ -135,7 +153,7 @@ class InversePlus:
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
         # adaptation writes into the table: only a LUT read from a bytearray can take it
         self.adapter = Adapter(lut, adapt_step) if opts & ADAPT and isinstance(lut.data, bytearray) else None
-        cal = meta_dict(lut.header["meta"]).get("supply_kpa", "")
+        cal = meta.get("supply_kpa", "")
         try:
             self.cal_supply_pa = int(float(cal) * 1000)
         except ValueError:

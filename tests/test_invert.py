@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 
-from host.invert import SECANT_PA, errors_pa, extend, forward_grid, invert_valve, pava, rows_pa
+from host.invert import SECANT_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
 from host.plans import PAPER_PRESSURES_PA, SHORT_MOVE_PA, FastPlan
 from host.rig import Sample
+from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
 
 
@@ -176,3 +177,14 @@ def test_a_row_whose_shortest_pulse_moved_nothing_keeps_the_plans_smallest_move_
     table = invert_valve(samples, CHARGE, 1000000)
     assert np.all(table.dead_zone_pa == SHORT_MOVE_PA)
     assert SHORT_MOVE_PA < 200 + 40 * 3  # the next rung's change lies above it
+
+
+def test_overshoot_is_the_median_peak_past_the_settled_end_of_the_clean_charges_large_enough_to_tell():
+    def charge(dp, past, status=0):
+        return Sample(CHARGE, 100000, None, 10000, 10000 + dp, 10000 + dp + past, 500, status, 1000)
+
+    samples = [charge(5000, 7500), charge(4000, 6000), charge(3000, 6000), charge(6000, 6000),
+               charge(1000, 9000),  # the valve's transient on a small change: not the wall's lag
+               charge(5000, 50000, CLIPPED), sample(DISCHARGE, 100000, 30000, -5000)]
+    assert overshoot_pct(samples) == 150
+    assert overshoot_pct(samples[4:]) is None

@@ -26,10 +26,10 @@ def synthetic_dz(np_, base):
     return [base + 60 * i for i in range(np_)]
 
 
-def synthetic_blob(settle_ms=SETTLE_MS):
+def synthetic_blob(settle_ms=SETTLE_MS, meta="plant=synthetic\norifice_mm=0.9\nsupply_kpa=100.0"):
     infl = (CHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 3), synthetic_dz(NP, 600))
     defl = (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 1), synthetic_dz(NP, 400))
-    return build([infl, defl], UNIT_US, settle_ms, "plant=synthetic\norifice_mm=0.9\nsupply_kpa=100.0")
+    return build([infl, defl], UNIT_US, settle_ms, meta)
 
 
 def worst_case_blob():

@@ -6,7 +6,7 @@ from shared.adapt import NONMONO, OUTSIDE, Adapter
 from shared.blob import reseal
 from shared.compat import ticks_add
 from shared.controllers import config, make
-from shared.inverse_plus import ADAPT, ALL, DEFAULT, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
+from shared.inverse_plus import ADAPT, ALL, AUTO, DEFAULT, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
 from shared.lut import Lut
 from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
@@ -531,9 +531,20 @@ def test_a_long_rest_does_not_stall_tracking():
     assert ctl.pulses > pulses + 2 and abs(40000 - plant.p) < 6000
 
 
+def test_the_default_turns_track_and_economy_on_only_for_a_table_that_saw_a_lagging_wall():
+    def table(meta):
+        return Lut(bytearray(synthetic_blob(meta=meta)))
+
+    for meta, want in (("overshoot_pct=151", RESIDUAL | ADAPT | SUPPLY | TRACK | ECONOMY),
+                       ("overshoot_pct=69", RESIDUAL | ADAPT | SUPPLY), ("", RESIDUAL | ADAPT | SUPPLY),
+                       ("overshoot_pct=lots", RESIDUAL | ADAPT | SUPPLY)):
+        assert make("inverse-plus", config({"plus_opts": DEFAULT}), table(meta)).opts == want, meta
+    assert make("inverse-plus", config({"plus_opts": RESIDUAL}), table("overshoot_pct=151")).opts == RESIDUAL
+
+
 def test_plus_opts_by_name_and_their_errors():
     assert parse_opts("all") == ALL and parse_opts("none") == 0
-    assert parse_opts("") == parse_opts("default") == DEFAULT == RESIDUAL | ADAPT | SUPPLY
+    assert parse_opts("") == parse_opts("default") == DEFAULT == RESIDUAL | ADAPT | SUPPLY | AUTO
     assert parse_opts("track,economy") == TRACK | ECONOMY and parse_opts("-adapt") == ALL & ~ADAPT
     for bad in ("fast", "track,-adapt", "track,"):
         try:

@@ -90,9 +90,9 @@ def parse_opts(text):
 # the band factors _BAND_*_32 (with the fast plan's true dead zone they give a band of 0.4 kPa
 # at 0.9 mm, where the paper plan's gave 7.6), and the valve lags (open_lag_us, close_lag_us:
 # the paper's valves, a 4 or 6 ms delay and a 2 ms stroke).  Of these, JUMP_PA, _TURN_MS, the
-# band factors and open_lag_us serve only TRACK and ECONOMY, which DEFAULT leaves off; the
-# settle detection (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA) and RESIDUAL's ceiling (_RATE_US,
-# close_lag_us) are in DEFAULT, judged on the zoo (BENCHMARKS.md).
+# band factors and open_lag_us serve only TRACK and ECONOMY, which DEFAULT turns on only on a
+# lagging wall (_LAGGING_PCT); the settle detection (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA) and
+# RESIDUAL's ceiling (_RATE_US, close_lag_us) serve every table, judged on the zoo (BENCHMARKS.md).
 JUMP_PA = const(500)  # a reference change this large within one tick is a step
 # A charge's peak past its settled end, in % of the change (the blob's overshoot_pct, measured
 # by the calibration: host/invert.py): 2-69 % on every zoo member, 151-188 % on the slow walls,

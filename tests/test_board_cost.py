@@ -12,7 +12,7 @@ from tests.vboard import run
 
 @needs_micropython
 def test_board_cost_json():
-    r = run([sys.executable, "tools/board_cost.py", "--json", "--ticks", "100"], timeout=600)
+    r = run([sys.executable, "tools/board_cost.py", "--json", "--ticks", "400"], timeout=600)
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)
     names = ["off", "hysteresis", "inverse", "inverse-plus"]

@@ -173,7 +173,8 @@ def report(out, seeds=()):
     get_ = lambda kind, o, s, c, opts=ALL, args=None: out[key((kind, o, s, c, opts, args))]  # noqa: E731
     cmd = "python -m sim.plus_report --out results/PLUS.md" + (" --seeds " + ",".join(map(str, seeds)) if seeds else "")
     lines = ["# inverse-plus (issue #7)", "", f"Made by `{cmd}`. Tables are calibrated in-process (fast plan) on the "
-             "nominal plant; RMSE and SS RMSE in kPa.", ""]
+             "nominal plant; RMSE and SS RMSE in kPa. inverse-plus has every refinement on here (`all`), so that "
+             "the ablation can switch each off; its default is judged across the zoos (BENCHMARKS.md).", ""]
     checks = []
     for o in ORIFICES:
         lines += [f"## {o} mm", "", "| signal | controller | RMSE | SS RMSE | switches |", "|---|---|---|---|---|"]

@@ -13,6 +13,7 @@ from firmware.hal import AnalogReference, AnalogSSC, Buttons, I2cSSC, SerialRefe
 from firmware.sequence import Sequence
 from firmware.server import Server
 from firmware.store import Store
+from firmware.tick import tick
 from shared.compat import ticks_add, ticks_diff
 from shared.controllers import config as controller_config
 from shared.lut import Lut
@@ -194,7 +195,7 @@ class Board:
         for ch in self.channels:
             if stalled:
                 ch.faults |= F_STALL
-            if stalled or (ch.out and ticks_diff(now, ch.opened_at) > ch.cfg["max_on_us"] + 20000):
+            if stalled or (ch.out and ch.open_us(now) > ch.cfg["max_on_us"] + 20000):
                 ch.charge.set(0)
                 ch.discharge.set(0)
 
@@ -210,7 +211,7 @@ class Board:
         supply = 0 if self.supply is None else self._supply()
         chs = self.channels
         for k in range(len(chs)):  # a range loop keeps no iterator on the frame
-            chs[k].tick(now_us, supply)
+            tick(chs[k], now_us, supply)  # Channel.tick's work, one call the less
         if ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
             self._persist_idle(now_us)
         if self.pump is not None:

@@ -3,8 +3,11 @@
     python host/flash.py --port /dev/ttyACM0 [--board pico] [--lut lut.bin ...] [--config FILE]
 
 Bytecode (.mpy) is used when the board's MicroPython reads the mpy-cross output version, and
-plain .py otherwise.  main.py stays .py (MicroPython runs it by that name).  The config and
-LUT blobs go alongside; then the board is reset, so it boots into the new firmware.
+plain .py otherwise.  The control tick's modules (VIPER) are compiled as viper code for the
+board's own architecture, which its MicroPython reports (sys.implementation._mpy), where it runs
+native code: the rp2 port on a Pico (armv6m), the ESP32 port (xtensawin).  main.py stays .py
+(MicroPython runs it by that name).  The config and LUT blobs go alongside; then the board is
+reset, so it boots into the new firmware.
 """
 
 import argparse
@@ -23,6 +26,13 @@ BUILD = ROOT / "build" / "board"
 BOARD_PACKAGES = ("shared", "firmware")
 CONFIGS = {"pico": ROOT / "firmware/config.json", "esp32": ROOT / "firmware/config-esp32.json"}
 TIMEOUT_S = 60
+# Written in the viper subset of Python (their headers say how), so they run as they are on
+# CPython and as bytecode too: firmware/tick.py is the channel's tick, shared/window.py the
+# controllers' quiet window, both in every tick of every channel.
+VIPER = (Path("firmware/tick.py"), Path("shared/window.py"))
+# sys.implementation._mpy >> 10 (py/persistentcode.h MP_NATIVE_ARCH_*) to mpy-cross -march
+ARCHS = (None, "x86", "x64", "armv6", "armv6m", "armv7m", "armv7em", "armv7emsp", "armv7emdp", "xtensa",
+         "xtensawin", "rv32imc", "rv64imc")
 
 
 class FlashError(Exception):
@@ -48,8 +58,9 @@ def mpy_cross_version():
     return (int(m.group(1)), int(m.group(2))) if m else None
 
 
-def build(dest=BUILD, bytecode=True, board="pico"):
-    """Lay out the board's file system in dest: .mpy (or .py), main.py and config.json."""
+def build(dest=BUILD, bytecode=True, board="pico", arch=None):
+    """Lay out the board's file system in dest: .mpy (or .py), main.py and config.json.  With
+    arch (an mpy-cross -march name), the VIPER modules are native code for it."""
     if dest.exists():
         shutil.rmtree(dest)
     exe = tool("mpy-cross") if bytecode else None
@@ -57,7 +68,8 @@ def build(dest=BUILD, bytecode=True, board="pico"):
         out = dest / rel
         out.parent.mkdir(parents=True, exist_ok=True)
         if exe:
-            r = subprocess.run([exe, "-o", str(out.with_suffix(".mpy")), "-s", str(rel), str(src)],
+            native = ["-march=" + arch, "-X", "emit=viper"] if arch and rel in VIPER else []
+            r = subprocess.run([exe, *native, "-o", str(out.with_suffix(".mpy")), "-s", str(rel), str(src)],
                                capture_output=True, text=True)
             if r.returncode != 0:
                 raise FlashError(f"mpy-cross rejects {rel}: {r.stderr.strip()}")
@@ -97,7 +109,7 @@ def rm(p):
         os.remove(p)
 for p in ('shared', 'firmware'):
     rm(p)
-print(sys.implementation._mpy & 0xff, (sys.implementation._mpy >> 8) & 3)
+print(sys.implementation._mpy & 0xff, (sys.implementation._mpy >> 8) & 3, sys.implementation._mpy >> 10)
 """
 
 
@@ -106,16 +118,21 @@ def flash(port, board="pico", luts=(), config=None, log=print):
         raise FlashError(f"no board at {port}: plug one in, or pass PORT=/dev/ttyACMx (or a virtual board's pty)")
     out = mpremote(port, "exec", "import sys\n" + WIPE)
     words = out.split()
-    board_mpy = (int(words[-2]), int(words[-1])) if len(words) >= 2 and words[-1].isdigit() else None
+    ok = len(words) >= 3 and all(w.isdigit() for w in words[-3:])
+    board_mpy = (int(words[-3]), int(words[-2])) if ok else None
+    arch_no = int(words[-1]) if ok else 0
+    arch = ARCHS[arch_no] if arch_no < len(ARCHS) else None
     cross = mpy_cross_version()
     bytecode = cross is not None and board_mpy is not None and board_mpy[0] == cross[0] and board_mpy[1] <= cross[1]
-    dest = build(bytecode=bytecode, board=board)
+    dest = build(bytecode=bytecode, board=board, arch=arch)
     if config:
         shutil.copy(config, dest / "config.json")
     for k, lut in enumerate(luts):
         shutil.copy(lut, dest / f"lut{k}.bin")
-    log(f"flashing {port}: {'bytecode (mpy v%d.%d)' % cross if bytecode else 'source .py'}, "
-        f"{sum(1 for _ in dest.rglob('*') if _.is_file())} files")
+    kind = "source .py"
+    if bytecode:
+        kind = "bytecode (mpy v%d.%d)" % cross + (f", the tick in viper for {arch}" if arch else ", no native code")
+    log(f"flashing {port}: {kind}, {sum(1 for _ in dest.rglob('*') if _.is_file())} files")
     cwd = os.getcwd()
     try:
         os.chdir(dest)

@@ -6,8 +6,9 @@
 from shared.hysteresis import Hysteresis
 from shared.inverse import PERIOD_US, Inverse
 from shared.inverse_plus import ALL, AUTO, DEFAULT, InversePlus
-from shared.safety import Safety
+from shared.safety import OK, Safety
 from shared.valves import CLOSED
+from shared.window import hold, quiet, shut, until, window
 
 NAMES = ("off", "hysteresis", "inverse", "inverse-plus")
 NEEDS_LUT = ("inverse", "inverse-plus")
@@ -30,12 +31,29 @@ class Off:
     # Valves closed; the safety ceiling still vents.
     def __init__(self, safety):
         self.safety = safety
+        self.q = window()  # the ticks on which update() changes nothing (shared/window.py)
 
     def reset(self):
-        pass
+        shut(self.q)
 
     def update(self, now_us, p_pa, ref_pa):
-        return self.safety.limit(now_us, p_pa, CLOSED)
+        r = quiet(self.q, now_us, p_pa, ref_pa)
+        return r - 1 if r else self.full(now_us, p_pa, ref_pa)
+
+    def full(self, now_us, p_pa, ref_pa):
+        bits = self.safety.limit(now_us, p_pa, CLOSED)
+        self._hold(now_us, ref_pa, bits)
+        return bits
+
+    def _hold(self, now_us, ref_pa, bits):
+        # The same while the reading stays within the limits.
+        s = self.safety
+        if s.state != OK:
+            shut(self.q)
+            return
+        hold(self.q, bits, s.min_pa, s.max_pa)
+        wake = s.quiet_until(now_us, bits)
+        until(self.q, wake, ref_pa)
 
 
 def config(overrides=None):

@@ -2,13 +2,16 @@
 # A reference change fires at once (reference tracking is asynchronous); otherwise, every
 # decision period, an idle and settled loop fires again if the error is above the table's
 # resolution at that pressure (the lookup returns 0 inside the dead zone).  No gains.
-# Between decisions, with the valves closed and no limit in play, a tick changes nothing:
-# update() returns at once until the next decision or the end of the timer's wait.
+# Between decisions, with no limit in play, a tick changes nothing, whether the valves are closed
+# or a pulse runs: update() returns the same valve bits from its quiet window (shared/window.py)
+# until the next decision, the end of the pulse or of the timer's wait, or the safety cap on the
+# opening, whichever is first.
 
 from shared.compat import ticks_add, ticks_diff
 from shared.pulse import IDLE, PulseTimer
 from shared.safety import OK
 from shared.valves import CHARGE, DISCHARGE
+from shared.window import hold, quiet, shut, until, window
 
 PERIOD_US = 10000  # the paper's 10 ms decision period
 
@@ -21,6 +24,7 @@ class Inverse:
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
         self.lo_pa = safety.min_pa  # readings the limits pass unchanged
         self.hi_pa = safety.max_pa
+        self.q = window()  # the ticks on which update() changes nothing (shared/window.py)
         self.reset()
 
     def reset(self):
@@ -29,8 +33,7 @@ class Inverse:
         self.last_ref = 0
         self.next_decision = 0  # ticks
         self.pulses = 0  # pulses fired since reset
-        self.boring = False  # ticks change nothing until wake (same reference, reading in limits)
-        self.wake = 0
+        shut(self.q)
 
     def _fire(self, now_us, p_pa, err):
         on_us = self.lut.on_time_us(p_pa, err)
@@ -41,18 +44,31 @@ class Inverse:
         return False
 
     def update(self, now_us, p_pa, ref_pa):
-        if self.boring and ref_pa == self.last_ref and ticks_diff(now_us, self.wake) < 0 \
-                and self.lo_pa <= p_pa <= self.hi_pa:
-            return 0
+        r = quiet(self.q, now_us, p_pa, ref_pa)
+        return r - 1 if r else self.full(now_us, p_pa, ref_pa)
+
+    def full(self, now_us, p_pa, ref_pa):
+        # The full update, and the quiet window it leaves (shared/window.py).
         bits = self._update(now_us, p_pa, ref_pa)
-        # Closed, no limit in play, the timer idle or waiting: nothing changes before the next
-        # decision or the wait's end, whichever is first.
-        t = self.timer
-        self.boring = bits == 0 and self.safety.state == OK and t.valve == 0
-        self.wake = self.next_decision
-        if t.state != IDLE and ticks_diff(t.deadline, self.wake) < 0:
-            self.wake = t.deadline
+        self._plan(bits)
         return bits
+
+    def _plan(self, bits):
+        # No limit in play, and the valves as the timer has them (closed, or its pulse on):
+        # nothing changes before the next decision, the timer's deadline or the safety cap.
+        t = self.timer
+        if self.safety.state != OK or bits != t.valve:
+            shut(self.q)
+            return
+        wake = self.next_decision
+        if t.state != IDLE and ticks_diff(t.deadline, wake) < 0:
+            wake = t.deadline
+        if bits:
+            cap = ticks_add(self.safety.opened_at, self.safety.max_on_us)
+            if ticks_diff(cap, wake) < 0:
+                wake = cap
+        hold(self.q, bits, self.lo_pa, self.hi_pa)
+        until(self.q, wake, self.last_ref)
 
     def _update(self, now_us, p_pa, ref_pa):
         self.timer.update(now_us)

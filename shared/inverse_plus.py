@@ -36,18 +36,19 @@
 #             pulse's overshoot opens only for an error over twice the resolution; inside the
 #             dead zone nothing opens, except on a step whose error is within an eighth of the
 #             dead zone's edge (the shortest pulse lands that close).
-# Most ticks of a board are bookkeeping only: no pulse on, no decision, step, block end or
-# conclusion due.  update() runs those in a few lines and the full _update() on the others,
+# Most ticks of a board are bookkeeping only: the valves closed or a pulse running, and no
+# decision, step, block end, conclusion or pulse end due.  update() runs those in a few lines and the full _update() on the others,
 # whose end (_plan) says until when the next ticks can be such (bit-exact: tests/core/test_plus.py).
 # Integers only; update() allocates nothing.
 
 from shared.adapt import Adapter
 from shared.blob import meta_dict
 from shared.compat import const, ticks_add, ticks_diff
-from shared.pulse import IDLE, PULSE, PulseTimer
+from shared.pulse import PULSE, SETTLE, PulseTimer
 from shared.safety import OK
 from shared.supply import SCALE_ONE, scale
 from shared.valves import CHARGE, DISCHARGE
+from shared.window import BOOKS, books, hold, quiet, shut, small_moves, until, window
 
 RESIDUAL = const(1)
 TRACK = const(2)
@@ -115,6 +116,9 @@ _DSLOPE_MAX = const(1 << 18)  # the most a slope may change in one period, Pa/s
 _LONG_US = const(1 << 28)  # "long ago" (a time difference of ticks is only valid up to 2**29 us)
 _REST = const(0)
 _RELAX = const(1)
+_MASK = const((1 << 30) - 1)  # the window keeps ticks to 30 bits
+_HALF = const(1 << 29)
+W_ON, W_REF, W_N, W_SUM, W_RATE_AT, W_RATE_P, W_RATE = BOOKS
 
 
 def _meta_int(meta, key):
@@ -150,6 +154,10 @@ class InversePlus:
         self.lo_pa = safety.min_pa  # readings the limits pass unchanged
         self.hi_pa = safety.max_pa
         self.small_moves = opts & TRACK != 0  # reference moves below JUMP_PA are no steps
+        self.q = window()  # the ticks on which update() only keeps books (shared/window.py)
+        books(self.q, _BLOCK, _RATE_US)
+        if self.small_moves:
+            small_moves(self.q, JUMP_PA)
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
         # adaptation writes into the table: only a LUT read from a bytearray can take it
         self.adapter = Adapter(lut, adapt_step) if opts & ADAPT and isinstance(lut.data, bytearray) else None
@@ -165,8 +173,8 @@ class InversePlus:
     def reset(self):
         self.timer.abort()
         self.primed = False
-        self.boring = False  # the next ticks may take the short path of update() ...
-        self.wake = 0  # ... until this tick
+        shut(self.q)
+        self.wake = 0  # the end of the quiet window being opened (ticks)
         self.last_ref = 0
         self.next_decision = 0
         self.pulses = 0
@@ -393,36 +401,75 @@ class InversePlus:
         self.rate_at = now_us
 
     def update(self, now_us, p_pa, ref_pa):
-        # The short path: what _update would do on a tick where nothing but the block sum and
-        # the rate moves.  waited and last_now wait for the next _update (sums of positive tick
-        # differences, saturated at the end, are the same either way).
-        if self.boring and ticks_diff(now_us, self.wake) < 0 and self.lo_pa <= p_pa <= self.hi_pa \
-                and 0 < self.n < _BLOCK - 1:
-            d = ref_pa - self.last_ref
-            if d == 0 or (self.small_moves and -JUMP_PA < d < JUMP_PA):
-                if d:
-                    self.last_ref = ref_pa
-                self.n += 1
-                self.sum += p_pa
-                if ticks_diff(now_us, self.rate_at) >= _RATE_US:
-                    self._rate(now_us, p_pa)
-                return 0
+        # The quiet window (shared/window.py) keeps the ticks on which nothing but the block sum
+        # and the rate moves; waited and last_now wait for the next full update (sums of positive
+        # tick differences, saturated at the end, are the same either way).
+        r = quiet(self.q, now_us, p_pa, ref_pa)
+        return r - 1 if r else self.full(now_us, p_pa, ref_pa)
+
+    def full(self, now_us, p_pa, ref_pa):
+        if self.q[W_ON]:
+            self._take_books(now_us)
         bits = self._update(now_us, p_pa, ref_pa)
         self._plan(now_us, bits)
         return bits
 
+    def _take_books(self, now_us):
+        # The books the open window kept since the last full update.
+        q = self.q
+        self.last_ref = q[W_REF]
+        self.n = q[W_N]
+        self.sum = q[W_SUM]
+        el = ((now_us & _MASK) - q[W_RATE_AT]) & _MASK  # modulo 2**30, as the window keeps it
+        self.rate_at = ticks_add(now_us, -el if el < _HALF else _MASK - el + 1)
+        self.rate_p = q[W_RATE_P]
+        self.rate = q[W_RATE]
+
     def _plan(self, now_us, bits):
-        # After a full update: the short path holds while the valves stay closed with no limit
-        # in play, no pulse or tracking runs, and until the next decision or the end of the
-        # relaxation watch (waited reaching 4 settle times), whichever is first.
-        self.boring = bits == 0 and self.safety.state == OK and not self.tracking and self.timer.state == IDLE
+        # After a full update: the window holds while no limit is in play and no tracking runs,
+        # with the valves closed and the timer idle or with the timer's pulse on, until the
+        # next decision or the end of the relaxation watch (waited reaching 4 settle times), and
+        # for a pulse until its end, the safety cap, and (a RESIDUAL charge) the next rate.
+        t = self.timer
+        q = self.q
+        if self.safety.state != OK or self.tracking or bits != t.valve or t.state == SETTLE:
+            shut(q)
+            return
         self.wake = self.next_decision
+        hold(q, bits, self.lo_pa, self.hi_pa)
+        if bits:
+            self._plan_pulse(bits)
         if self.phase == _RELAX:
             left = 4 * self.lut.settle_us - self.waited
             if left <= 0:
-                self.boring = False
-            elif ticks_diff(ticks_add(now_us, left), self.wake) < 0:
+                shut(q)
+                return
+            if ticks_diff(ticks_add(now_us, left), self.wake) < 0:
                 self.wake = ticks_add(now_us, left)
+        until(q, self.wake, self.last_ref)
+        q[W_N] = self.n
+        q[W_SUM] = self.sum
+        q[W_RATE_AT] = self.rate_at & _MASK
+        q[W_RATE_P] = self.rate_p
+        q[W_RATE] = self.rate
+
+    def _plan_pulse(self, bits):
+        # The full tick a pulse needs next: at its end, at the safety cap, and for a RESIDUAL
+        # charge when the rate is next due, while below it the reading is one that runs on,
+        # at this rate, to under the ceiling (_books closes the charge there).
+        t = self.timer
+        if ticks_diff(t.deadline, self.wake) < 0:
+            self.wake = t.deadline
+        cap = ticks_add(self.safety.opened_at, self.safety.max_on_us)
+        if ticks_diff(cap, self.wake) < 0:
+            self.wake = cap
+        if self.opts & RESIDUAL and bits == CHARGE:
+            due = ticks_add(self.rate_at, _RATE_US)
+            if ticks_diff(due, self.wake) < 0:
+                self.wake = due
+            hi = self.ceiling_pa - self.rate * self.close_lag_ms // 1000 - 1
+            if hi < self.hi_pa:
+                hold(self.q, bits, self.lo_pa, hi)
 
     def _update(self, now_us, p_pa, ref_pa):
         # The full tick, in parts that each keep a frame of at most 11 words (a larger one comes

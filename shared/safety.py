@@ -4,13 +4,14 @@
 #   one valve open continuously for max_on_us -> closed until the command changes;
 #   charge and discharge together -> both closed.
 
-from shared.compat import const, ticks_diff
+from shared.compat import const, ticks_add, ticks_diff
 from shared.valves import CHARGE, CLOSED, DISCHARGE
 
 OK = const(0)
 OVER = const(1)
 UNDER = const(2)
 CAPPED = const(3)
+_LONG_US = const(1 << 28)  # "a long while": a tick difference is only valid up to 2**29 us
 
 
 class Safety:
@@ -47,3 +48,11 @@ class Safety:
             return CLOSED
         self.state = OK
         return bits
+
+    def quiet_until(self, now_us, bits):
+        # Until when an output that passed unchanged (state OK) can pass again without a look:
+        # an opening until its cap, closed valves for a long while (a controller's quiet window
+        # also ends on a reading outside the limits).
+        if bits == CLOSED:
+            return ticks_add(now_us, _LONG_US)
+        return ticks_add(self.opened_at, self.max_on_us)

@@ -24,8 +24,9 @@ needs_wasm = pytest.mark.skipif(NODE is None or not WASM_READY, reason="node or 
 needs_mpy_cross = pytest.mark.skipif(MPY_CROSS is None, reason="mpy-cross missing (make venv)")
 
 
-def run_micropython(script, *args, timeout=600, cwd=ROOT):
-    env = dict(os.environ, MICROPYPATH=f"{ROOT}:.frozen")
+def run_micropython(script, *args, timeout=600, cwd=ROOT, first=None):
+    # first: a directory ahead of the repository on the path (a board's build, host/flash.build)
+    env = dict(os.environ, MICROPYPATH=(f"{first}:" if first else "") + f"{ROOT}:.frozen")
     return subprocess.run([MICROPYTHON, str(script), *map(str, args)], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=timeout)
 

@@ -25,6 +25,9 @@ def test_board_cost_json():
         assert n["4"]["off"] > 2 * n["1"]["off"] and n["1"]["inverse-plus"] > n["1"]["off"]
         assert res["rp2040_us"]["4"]["inverse-plus"] > res["rp2040_us"]["1"]["inverse-plus"]
         assert "ns" in res["estimate"]
+        # the board's build ran its tick as viper code: some instructions, a small share
+        v = res["native_instructions"]
+        assert all(0 < v[c][k] < n[c][k] // 4 for c in "14" for k in names)
     else:
         pytest.skip("no valgrind: instructions are not counted")
 

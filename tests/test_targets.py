@@ -32,6 +32,25 @@ def test_core_cases_on_micropython(runner):
     assert passed == core_case_count()
 
 
+@needs_micropython
+@needs_mpy_cross
+def test_core_cases_on_the_boards_build_with_the_tick_in_viper(tmp_path):
+    # What `make flash` installs, built for this machine (x64): every board module as mpy-cross
+    # bytecode and the tick's modules as viper code, as a Pico gets them for armv6m.  The same
+    # cases pass, so the viper tick and quiet window decide as the source does everywhere else.
+    from host.flash import VIPER, build
+
+    dest = build(tmp_path / "board", arch="x64")
+    probe = tmp_path / "probe.py"
+    probe.write_text("import firmware.tick, shared.window\nprint(firmware.tick.__file__, shared.window.__file__)\n")
+    r = run_micropython(probe, first=dest)
+    assert r.stdout.split() == [str(dest / m.with_suffix(".mpy")) for m in VIPER], r.stdout + r.stderr
+    r = run_micropython(RUNNER, first=dest)
+    passed, failed = summary(r.stdout)
+    assert failed == 0 and r.returncode == 0, r.stdout[-3000:] + r.stderr
+    assert passed == core_case_count()
+
+
 @needs_wasm
 def test_wasm_port_is_32_bit():
     probe = ROOT / "tests/wasm/probe.py"

@@ -26,25 +26,28 @@ from host.toolchain import find  # noqa: E402
 
 MAX_WORDS = 11
 # What the control loop runs every tick, or every decision period (file: qualified names).
+# firmware/tick.py and shared/window.py are not among them: a board runs them as viper code, whose
+# frame is on the C stack whatever its size (host/flash.py).
 TICK = {
     "firmware/app.py": ("Board.step", "Board._serve", "Board._supply", "Board._pump_check", "Stdio.any"),
-    "firmware/channel.py": ("Channel.tick", "Channel._watch", "Channel._drive", "Channel._drive_timed",
-                            "Channel._refill", "Channel._drain", "Channel._special", "Channel._faulted"),
+    "firmware/channel.py": ("Channel.drive", "Channel._drive_timed", "Channel.special", "Channel.halt",
+                            "Channel._timed_pulse"),
     "firmware/hal.py": ("Valve.set", "Valve.end", "AnalogSSC.read", "I2cSSC.read", "SerialReference.read",
                         "AnalogReference.read", "Buttons.read"),
     "firmware/sequence.py": ("Sequence.read",),
     "firmware/server.py": ("Server.poll",),
-    "shared/controllers.py": ("Off.update",),
-    "shared/hysteresis.py": ("Hysteresis.update",),
-    "shared/inverse.py": ("Inverse.update", "Inverse._update"),
-    "shared/inverse_plus.py": ("InversePlus.update", "InversePlus._plan", "InversePlus._update",
+    "shared/controllers.py": ("Off.update", "Off.full", "Off._hold"),
+    "shared/hysteresis.py": ("Hysteresis.update", "Hysteresis.full", "Hysteresis._limit", "Hysteresis._hold"),
+    "shared/inverse.py": ("Inverse.update", "Inverse.full", "Inverse._plan", "Inverse._update"),
+    "shared/inverse_plus.py": ("InversePlus.update", "InversePlus.full", "InversePlus._take_books",
+                               "InversePlus._plan", "InversePlus._plan_pulse", "InversePlus._update",
                                "InversePlus._books", "InversePlus._is_step", "InversePlus._slope",
                                "InversePlus._track", "InversePlus._track_close", "InversePlus._look",
                                "InversePlus._ready", "InversePlus._block", "InversePlus._rate",
                                "InversePlus._closed", "InversePlus._close_now", "InversePlus._at_close",
                                "InversePlus._conclude", "InversePlus._far", "InversePlus._base"),
     "shared/pulse.py": ("PulseTimer.update", "PulseTimer.start"),
-    "shared/safety.py": ("Safety.limit",),
+    "shared/safety.py": ("Safety.limit", "Safety.quiet_until"),
     "shared/lut.py": ("Lut.on_time_us", "Lut.resolution_pa"),
 }
 _SCOPES = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.Lambda, ast.ListComp, ast.SetComp,

@@ -121,7 +121,7 @@ def quiet_runs(hours=1.0, levels_kpa=(0.0, 20.0, 40.0)):
 
 
 def frozen_figures():
-    from firmware.channel import _FROZEN_CLOSED, _FROZEN_OPEN, _FROZEN_RUN
+    from firmware.tick import _FROZEN_CLOSED, _FROZEN_OPEN, _FROZEN_RUN
 
     longest = quiet_runs()
     runs = ", ".join(f"{n} at {p:g} kPa" for p, n in longest.items())

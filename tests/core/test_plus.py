@@ -11,6 +11,7 @@ from shared.lut import Lut
 from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
 from shared.valves import CHARGE, DISCHARGE
+from shared.window import shut
 from tests.core.fixtures import DE, E0, NE, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
 from shared.blob import build
 
@@ -558,16 +559,17 @@ def test_plus_opts_by_name_and_their_errors():
 def short_path_run(name, opts, force_full):
     # A relaxing plant with sensor noise; steps, a creep, a ramp, a sine and a reading over the
     # ceiling.  Returns the outputs and how many ticks ran the full update.
-    cfg = config({"plus_opts": opts, "max_pa": 45000})
-    ctl = make(name, cfg, Lut(bytearray(synthetic_blob())))
+    cfg = config({"plus_opts": opts, "max_pa": 45000, "band_infl_pa": 2000, "band_defl_pa": 1000})
+    lut = Lut(bytearray(synthetic_blob()))
+    ctl = make(name, cfg, lut)
     full = [0]
-    inner = ctl._update
+    inner = ctl.full
 
     def counted(now_us, p_pa, ref_pa):
         full[0] += 1
         return inner(now_us, p_pa, ref_pa)
 
-    ctl._update = counted
+    ctl.full = counted
     plant = RelaxingPlant(15000, 90, tau_ms=300)
     noise = Lcg(7)
     levels = (15000, 22000, 21000, 30000, 26000, 26200, 47000, 18000)
@@ -583,21 +585,23 @@ def short_path_run(name, opts, force_full):
         else:
             ref = 25000 + (3000 if (k // 700) % 2 else -3000)
         if force_full:
-            ctl.boring = False
+            shut(ctl.q)
         out = ctl.update(now, plant.p + noise.below(61) - 30, ref)
         plant.step(out)
         outs.append(out)
         now = ticks_add(now, TICK)
-    return outs, full[0]
+    learnt = (getattr(ctl, "settle_est_us", 0), getattr(ctl, "pulses", 0), bytes(lut.data))
+    return outs, full[0], learnt
 
 
-def test_the_short_path_of_update_changes_no_output():
-    # update() skips the full update on ticks where it would only keep books (the short path);
-    # forced to run it on every tick, the controllers give the same output on every tick.
-    for name, opts in (("inverse", 0), ("inverse-plus", ALL), ("inverse-plus", RESIDUAL | ADAPT),
-                       ("inverse-plus", 0)):
-        outs, full = short_path_run(name, opts, False)
-        want, all_full = short_path_run(name, opts, True)
+def test_the_quiet_window_changes_no_output():
+    # update() skips the full update on the ticks of its quiet window (shared/window.py), where
+    # it would only keep books; with the window shut on every tick, every controller gives the
+    # same output on every tick, and learns the same.
+    for name, opts in (("off", 0), ("hysteresis", 0), ("inverse", 0), ("inverse-plus", ALL),
+                       ("inverse-plus", RESIDUAL | ADAPT), ("inverse-plus", 0)):
+        outs, full, learnt = short_path_run(name, opts, False)
+        want, all_full, want_learnt = short_path_run(name, opts, True)
         assert all_full == len(want)
-        assert outs == want, (name, opts)
-        assert full < len(want) // 2, (name, opts, full)  # most ticks took the short path
+        assert outs == want and learnt == want_learnt, (name, opts)
+        assert full < len(want) // 2, (name, opts, full)  # most ticks were quiet

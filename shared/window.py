@@ -1,0 +1,116 @@
+# A controller's quiet window: the ticks on which update() would drive the same valve bits and
+# change nothing but its books, as the last full update() found them.  Every controller keeps
+# one (an int32 array, LAYOUT below), opens it at the end of a full update and calls quiet()
+# first in every update(); the board's tick (firmware/tick.py) calls quiet() itself, so on a
+# quiet tick no Python method runs.  A board compiles this module as viper code (host/flash.py);
+# elsewhere it runs as it is, with the same results (the viper subset of Python, ints below
+# 2**30, ticks kept to 30 bits and compared modulo 2**30; a word that may be negative read as
+# ((w + _HALF) & _MASK) - _HALF, since a 64-bit port's ptr32 loads leave it positive).
+#
+# The window holds while it is on, before its end (WAKE), with the reading within LO..HI and
+# the reference at REF (or, with SMALL, moved by less than JUMP: not a step, and REF follows).
+# With BOOKS it also counts the reading into a block (N readings, their SUM; a block's first
+# and last reading need the full update: N must lie in 1..NMAX-1) and renews the pressure's
+# rate (Pa/s) once RATE_US have passed since RATE_AT.
+
+from array import array
+
+from shared.compat import const
+
+if "ptr32" not in globals():
+    globals()["ptr32"] = lambda a: a  # bytecode and CPython: index the array itself
+
+_ON = const(0)
+_WAKE = const(1)  # ticks, 30 bits
+_LO = const(2)
+_HI = const(3)
+_BITS = const(4)
+_REF = const(5)
+_SMALL = const(6)
+_JUMP = const(7)
+_BOOKS = const(8)
+_N = const(9)
+_NMAX = const(10)
+_SUM = const(11)
+_RATE_US = const(12)
+_RATE_AT = const(13)  # ticks, 30 bits
+_RATE_P = const(14)
+_RATE = const(15)
+_SIZE = const(16)
+LAYOUT = (_ON, _WAKE, _LO, _HI, _BITS, _REF, _SMALL, _JUMP, _BOOKS, _N, _NMAX, _SUM, _RATE_US, _RATE_AT, _RATE_P,
+          _RATE, _SIZE)
+BOOKS = (_ON, _REF, _N, _SUM, _RATE_AT, _RATE_P, _RATE)  # what a full update reads back, in this order
+_MASK = const(0x3FFFFFFF)
+_HALF = const(0x20000000)
+
+
+def quiet(q, now_us: int, p: int, ref: int) -> int:
+    # 1 + the valve bits when this tick is in the window (its books kept), else 0 (nothing
+    # changed: the full update is due).
+    s = ptr32(q)
+    if s[_ON] == 0:
+        return 0
+    now = now_us & _MASK
+    if ((now - s[_WAKE]) & _MASK) < _HALF:
+        return 0  # not before WAKE (ticks compared modulo 2**30, no intermediate reaching it)
+    if p < ((s[_LO] + _HALF) & _MASK) - _HALF or p > ((s[_HI] + _HALF) & _MASK) - _HALF:
+        return 0
+    d = ref - (((s[_REF] + _HALF) & _MASK) - _HALF)
+    if d != 0:
+        if s[_SMALL] == 0 or d >= s[_JUMP] or d <= -s[_JUMP]:
+            return 0
+    if s[_BOOKS]:
+        n = s[_N]
+        if n <= 0 or n >= s[_NMAX] - 1:
+            return 0
+        s[_N] = n + 1
+        s[_SUM] += p
+        el = (now - s[_RATE_AT]) & _MASK
+        if el >= s[_RATE_US] and el < _HALF:
+            s[_RATE] = (p - (((s[_RATE_P] + _HALF) & _MASK) - _HALF)) * 1000 // (el // 1000)
+            s[_RATE_P] = p
+            s[_RATE_AT] = now
+    s[_REF] = ref
+    return s[_BITS] + 1
+
+
+# Opening and shutting a window (a controller's full update, never the quiet ticks).
+def window():
+    # A new window, shut.
+    return array("i", bytes(4 * _SIZE))
+
+
+def shut(q):
+    s = ptr32(q)
+    s[_ON] = 0
+
+
+def hold(q, bits: int, lo: int, hi: int):
+    # Open: these valve bits while the reading stays within lo..hi ...
+    s = ptr32(q)
+    s[_ON] = 1
+    s[_BITS] = bits
+    s[_LO] = lo
+    s[_HI] = hi
+
+
+def until(q, wake_us: int, ref: int):
+    # ... before the tick wake_us, on the reference ref.
+    s = ptr32(q)
+    s[_WAKE] = wake_us & _MASK
+    s[_REF] = ref
+
+
+def small_moves(q, jump_pa: int):
+    # Reference moves below jump_pa are no steps (the window's REF follows them).
+    s = ptr32(q)
+    s[_SMALL] = 1
+    s[_JUMP] = jump_pa
+
+
+def books(q, nmax: int, rate_us: int):
+    # Keep a block count and sum (N of at most nmax readings) and the rate over rate_us.
+    s = ptr32(q)
+    s[_BOOKS] = 1
+    s[_NMAX] = nmax
+    s[_RATE_US] = rate_us

@@ -1,11 +1,14 @@
 # Hardware adapters.  Pins, ADCs, I2C buses and timers are injected; nothing here imports
 # machine, so the same code runs against a board's peripherals or the virtual board's shims.
 
+from array import array
+
+from firmware.tick import SENSOR, SSC_I2C, sense
 from shared.compat import const
 
-_SSC_I2C_MIN = const(1638)  # 10 % of 2**14: Honeywell SSC/HSC I2C output at 0 pressure
-_SSC_I2C_MAX = const(14745)  # 90 %
+_SSC_I2C_MIN, _SSC_I2C_MAX = SSC_I2C  # I2C counts at 0 and at the range
 _Q12 = const(12)
+_S_I2C, _S_ADDR, _S_LO, _S_K, _S_FAULT_LO, _S_FAULT_HI, _S_COUNTS, _S_FAULT, _S_LAST, _S_SIZE = SENSOR
 _REF_DEADBAND = const(192)  # counts of 65535 (0.3 % of the range) an analog reference must move
 
 
@@ -40,55 +43,50 @@ class Valve:
         self.state = 0
 
 
+def _sensor_field(i):
+    # A property over one word of a sensor's state (firmware/tick.py SENSOR).
+    return property(lambda self: self.s[i])
+
+
 class AnalogSSC:
     # Honeywell SSC analog (e.g. SSCDANV015PGAA5): Vout = Vs (0.1 + 0.8 P / Pmax), ratiometric.
     # adc.read_u16() gives 0..65535 of the ADC reference; `divider` is the count fraction that
     # Vout = Vs reaches after any divider (1.0 when Vs, divided, equals the reference).
     # read() returns Pa and sets .fault when the output leaves the sensor's 2.5-97.5 % band
-    # (an open or shorted wire).
+    # (an open or shorted wire).  The reading itself is firmware/tick.py's sense().
+    counts = _sensor_field(_S_COUNTS)  # the last raw reading (READ reports it)
+    fault = _sensor_field(_S_FAULT)
+
     def __init__(self, adc, range_pa, divider=1.0):
         self.adc = adc
         full = int(65535 * divider)
-        self.lo = full // 10
+        self.s = array("i", bytes(4 * _S_SIZE))
+        self.s[_S_LO] = full // 10
         span = full * 8 // 10
-        self.k_q12 = (range_pa << _Q12) // span  # Pa per count, 12 fractional bits
-        self.fault_lo = full // 40
-        self.fault_hi = full * 39 // 40
-        self.counts = 0  # the last raw reading (READ reports it)
-        self.fault = False
+        self.s[_S_K] = (range_pa << _Q12) // span  # Pa per count, 12 fractional bits
+        self.s[_S_FAULT_LO] = full // 40
+        self.s[_S_FAULT_HI] = full * 39 // 40
 
     def read(self):
-        c = self.adc.read_u16()
-        self.counts = c
-        self.fault = not self.fault_lo <= c <= self.fault_hi
-        return ((c - self.lo) * self.k_q12) >> _Q12
+        return sense(self)
 
 
 class I2cSSC:
     # Honeywell SSC/HSC I2C: 2 status bits + 14-bit counts, 1638..14745 over 0..range.
     # Status 0 is normal; 2 (stale) and 3 (diagnostic) or a bus error (NAK) set .fault.
+    counts = _sensor_field(_S_COUNTS)
+    fault = _sensor_field(_S_FAULT)
+
     def __init__(self, i2c, address, range_pa):
         self.i2c = i2c
-        self.address = address
-        self.k_q12 = (range_pa << _Q12) // (_SSC_I2C_MAX - _SSC_I2C_MIN)
         self.buf = bytearray(2)  # overwritten by every read
-        self.counts = 0  # the last raw reading (READ reports it)
-        self.fault = False
-        self.last = 0
+        self.s = array("i", bytes(4 * _S_SIZE))
+        self.s[_S_I2C] = 1
+        self.s[_S_ADDR] = address
+        self.s[_S_K] = (range_pa << _Q12) // (_SSC_I2C_MAX - _SSC_I2C_MIN)
 
     def read(self):
-        try:
-            self.i2c.readfrom_into(self.address, self.buf)
-        except OSError:
-            self.fault = True
-            return self.last
-        b = self.buf
-        c = ((b[0] & 0x3F) << 8) | b[1]
-        self.counts = c
-        # status 2 or 3 (the top bit) is stale or diagnostic
-        self.fault = b[0] >= 0x80 or not _SSC_I2C_MIN // 2 <= c <= 16383 - _SSC_I2C_MIN // 2
-        self.last = ((c - _SSC_I2C_MIN) * self.k_q12) >> _Q12
-        return self.last
+        return sense(self)
 
 
 class SerialReference:

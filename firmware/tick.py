@@ -11,7 +11,7 @@
 #     int on a 32-bit port's bytecode);
 #   - names of constants begin with "_" (viper folds them), and the layout is exported once,
 #     as the tuple LAYOUT, for firmware/channel.py;
-#   - ptr32(a) is the buffer itself where viper does not cast it;
+#   - ptr32(a) and ptr8(a) are the buffer itself where viper does not cast it;
 #   - a word that may be negative is read as ((w + _HALF) & _MASK) - _HALF: viper's ptr32 loads
 #     32 bits into a machine word, which on a 64-bit unix port leaves a negative one positive.
 
@@ -19,7 +19,7 @@ from shared.compat import const
 from shared.window import quiet
 
 if "ptr32" not in globals():
-    globals()["ptr32"] = lambda a: a  # bytecode and CPython: index the array itself
+    globals()["ptr32"] = globals()["ptr8"] = lambda a: a  # bytecode and CPython: index it itself
 
 # The state, one int32 each.  Ticks (masked to 30 bits): _NOW, _REF_AT, _REFILL_AT,
 # _CLOSED_SINCE, _WINDOW_AT, _MOVED_AT, _OPENED_AT.
@@ -56,6 +56,23 @@ _SIZE = const(29)
 LAYOUT = (_NOW, _P, _REF, _REF_AT, _STEADY, _REFILLS, _REFILL_AT, _FAULTS, _MODE, _OUT, _HW, _MAX_PA, _SAME,
           _SAME_WORKING, _LAST_P, _SPIKES, _STEP, _WAS_OPEN, _CLOSED_SINCE, _RESTED, _WINDOW_AT, _WINDOW_PA,
           _MOVED_AT, _MOVED_PA, _DRAIN_RUN, _LAST_FALL, _OPENED_AT, _POLLED, _FEEDS, _SIZE)
+
+# A Honeywell SSC sensor's state (firmware/hal.py's AnalogSSC and I2cSSC, read by sense()).
+_S_I2C = const(0)  # 1: I2C (2 status bits and 14-bit counts), 0: analog (adc.read_u16())
+_S_ADDR = const(1)  # its I2C address
+_S_LO = const(2)  # counts at 0 Pa
+_S_K = const(3)  # Pa per count, 12 fractional bits
+_S_FAULT_LO = const(4)  # counts outside these mean a broken wire (analog)
+_S_FAULT_HI = const(5)
+_S_COUNTS = const(6)  # the last raw reading
+_S_FAULT = const(7)  # 1: the last reading is not to be trusted
+_S_LAST = const(8)  # the last good reading, Pa (an I2C bus error repeats it)
+_S_SIZE = const(9)
+SENSOR = (_S_I2C, _S_ADDR, _S_LO, _S_K, _S_FAULT_LO, _S_FAULT_HI, _S_COUNTS, _S_FAULT, _S_LAST, _S_SIZE)
+_SSC_I2C_MIN = const(1638)  # 10 % of 2**14: Honeywell SSC/HSC I2C output at 0 pressure ...
+_SSC_I2C_MAX = const(14745)  # ... and 90 % at the range
+SSC_I2C = (_SSC_I2C_MIN, _SSC_I2C_MAX)
+_Q12 = const(12)
 
 _MASK = const(0x3FFFFFFF)  # ticks modulo 2**30, differences within +-2**29
 _HALF = const(0x20000000)
@@ -124,7 +141,7 @@ def tick(ch, now_us: int, supply_pa: int) -> int:
     else:
         ref = int(ch.reference.ref_pa)
     sensor = ch.sensor
-    p = int(sensor.read())
+    p = int(sense(sensor))
     max_pa = ((s[_MAX_PA] + _HALF) & _MASK) - _HALF
     s[_P] = p
     if ref != ((s[_REF] + _HALF) & _MASK) - _HALF:
@@ -136,7 +153,7 @@ def tick(ch, now_us: int, supply_pa: int) -> int:
         d = (now - s[_REF_AT]) & _MASK
         if d >= _REFILL_STEADY_US and d < _HALF:
             s[_STEADY] = 1  # latched: ticks wrap
-    if sensor.fault:
+    if ptr32(sensor.s)[_S_FAULT]:
         s[_FAULTS] |= _F_SENSOR
     if (s[_FAULTS] & (_F_SENSOR | _F_NOISY | _F_FROZEN)) == 0:
         last = ((s[_LAST_P] + _HALF) & _MASK) - _HALF
@@ -212,6 +229,35 @@ def tick(ch, now_us: int, supply_pa: int) -> int:
     if bits != s[_OUT] or s[_HW] != 0:
         ch.drive(bits)
     return s[_OUT]
+
+
+def sense(sensor) -> int:
+    # One reading of sensor (firmware/hal.py), in Pa; its counts and fault go to sensor.s.  I2C:
+    # status 0 is normal, 2 (stale) and 3 (diagnostic) or a bus error (NAK) are faults.
+    # Analog: Vout = Vs (0.1 + 0.8 P / Pmax); outside 2.5-97.5 % of the range, an open or
+    # shorted wire.
+    s = ptr32(sensor.s)
+    if s[_S_I2C]:
+        try:
+            sensor.i2c.readfrom_into(s[_S_ADDR], sensor.buf)
+        except OSError:
+            s[_S_FAULT] = 1
+            return ((s[_S_LAST] + _HALF) & _MASK) - _HALF
+        b = ptr8(sensor.buf)
+        c = ((b[0] & 0x3F) << 8) | b[1]
+        s[_S_COUNTS] = c
+        s[_S_FAULT] = 0
+        if b[0] >= 0x80 or c < _SSC_I2C_MIN // 2 or c > 16383 - _SSC_I2C_MIN // 2:
+            s[_S_FAULT] = 1  # the top status bit: stale or diagnostic
+        p = ((c - _SSC_I2C_MIN) * s[_S_K]) >> _Q12
+        s[_S_LAST] = p
+        return p
+    c = int(sensor.adc.read_u16())
+    s[_S_COUNTS] = c
+    s[_S_FAULT] = 0
+    if c < s[_S_FAULT_LO] or c > s[_S_FAULT_HI]:
+        s[_S_FAULT] = 1
+    return ((c - s[_S_LO]) * s[_S_K]) >> _Q12
 
 
 def _window(st, now: int, p: int):

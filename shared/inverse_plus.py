@@ -36,9 +36,10 @@
 #             pulse's overshoot opens only for an error over twice the resolution; inside the
 #             dead zone nothing opens, except on a step whose error is within an eighth of the
 #             dead zone's edge (the shortest pulse lands that close).
-# Most ticks of a board are bookkeeping only: the valves closed or a pulse running, and no
-# decision, step, block end, conclusion or pulse end due.  update() runs those in a few lines and the full _update() on the others,
-# whose end (_plan) says until when the next ticks can be such (bit-exact: tests/core/test_plus.py).
+# Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
+# block end, conclusion or pulse end due, and no decision that can act.  The quiet window
+# (shared/window.py) keeps those, full() runs the others and opens the next window (_plan), and
+# a decision that cannot act only moves it (_idle_decision); bit-exact: tests/core/test_plus.py.
 # Integers only; update() allocates nothing.
 
 from shared.adapt import Adapter
@@ -48,7 +49,7 @@ from shared.pulse import PULSE, SETTLE, PulseTimer
 from shared.safety import OK
 from shared.supply import SCALE_ONE, scale
 from shared.valves import CHARGE, DISCHARGE
-from shared.window import BOOKS, books, hold, quiet, shut, small_moves, until, window
+from shared.window import BOOKS, books, ceiling, hold, quiet, shut, small_moves, until, window
 
 RESIDUAL = const(1)
 TRACK = const(2)
@@ -409,10 +410,41 @@ class InversePlus:
 
     def full(self, now_us, p_pa, ref_pa):
         if self.q[W_ON]:
+            r = self._idle_decision(now_us, p_pa, ref_pa)
+            if r:
+                return r - 1
             self._take_books(now_us)
         bits = self._update(now_us, p_pa, ref_pa)
         self._plan(now_us, bits)
         return bits
+
+    def _idle_decision(self, now_us, p_pa, ref_pa):
+        # A decision that would change nothing but its own time, on a tick the window would
+        # otherwise keep (its other ends, self.wake, not reached; the reference where the window
+        # has it): no slope to follow, and a pulse on (no look at the error) or the last one
+        # relaxing with its look not yet due.  Then only the window moves, to the next decision:
+        # 1 + the valve bits, or 0 (nothing changed) for the full update.
+        if ticks_diff(now_us, self.next_decision) < 0 or ticks_diff(now_us, self.wake) >= 0 or ref_pa != self.q[W_REF]:
+            return 0
+        if self.slope or self.accel or self.turn or ref_pa != self.ref_then:
+            return 0
+        if self.timer.state != PULSE:
+            if self.phase != _RELAX or self.timer.state or not self._look_idle(now_us, ref_pa):
+                return 0
+        nxt = ticks_add(now_us, self.period_us)
+        until(self.q, nxt if ticks_diff(nxt, self.wake) < 0 else self.wake, ref_pa)
+        r = quiet(self.q, now_us, p_pa, ref_pa)
+        if r:
+            self.next_decision = nxt
+        return r
+
+    def _look_idle(self, now_us, ref_pa):
+        # _ready() false and changing nothing, for the last pulse relaxing (waited deferred).
+        w = ticks_diff(now_us, self.last_now)
+        w = self.waited + w if w > 0 else self.waited
+        if not self.opts & RESIDUAL:
+            return not self.fresh and w < self.lut.settle_us
+        return ref_pa == self.look_ref and not (self.residual_due and (self.settled_ok or w >= self.settle_est_us))
 
     def _take_books(self, now_us):
         # The books the open window kept since the last full update.
@@ -428,14 +460,15 @@ class InversePlus:
     def _plan(self, now_us, bits):
         # After a full update: the window holds while no limit is in play and no tracking runs,
         # with the valves closed and the timer idle or with the timer's pulse on, until the
-        # next decision or the end of the relaxation watch (waited reaching 4 settle times), and
-        # for a pulse until its end, the safety cap, and (a RESIDUAL charge) the next rate.
+        # next decision or its other ends (self.wake): the end of the relaxation watch (waited
+        # reaching 4 settle times), and for a pulse its end and the safety cap; a RESIDUAL
+        # charge only while it runs on to below the ceiling (_books closes it there).
         t = self.timer
         q = self.q
         if self.safety.state != OK or self.tracking or bits != t.valve or t.state == SETTLE:
             shut(q)
             return
-        self.wake = self.next_decision
+        self.wake = ticks_add(now_us, _LONG_US)
         hold(q, bits, self.lo_pa, self.hi_pa)
         if bits:
             self._plan_pulse(bits)
@@ -446,7 +479,7 @@ class InversePlus:
                 return
             if ticks_diff(ticks_add(now_us, left), self.wake) < 0:
                 self.wake = ticks_add(now_us, left)
-        until(q, self.wake, self.last_ref)
+        until(q, self.next_decision if ticks_diff(self.next_decision, self.wake) < 0 else self.wake, self.last_ref)
         q[W_N] = self.n
         q[W_SUM] = self.sum
         q[W_RATE_AT] = self.rate_at & _MASK
@@ -454,9 +487,7 @@ class InversePlus:
         q[W_RATE] = self.rate
 
     def _plan_pulse(self, bits):
-        # The full tick a pulse needs next: at its end, at the safety cap, and for a RESIDUAL
-        # charge when the rate is next due, while below it the reading is one that runs on,
-        # at this rate, to under the ceiling (_books closes the charge there).
+        # A pulse's ends: its deadline and the safety cap; a RESIDUAL charge's ceiling.
         t = self.timer
         if ticks_diff(t.deadline, self.wake) < 0:
             self.wake = t.deadline
@@ -464,12 +495,7 @@ class InversePlus:
         if ticks_diff(cap, self.wake) < 0:
             self.wake = cap
         if self.opts & RESIDUAL and bits == CHARGE:
-            due = ticks_add(self.rate_at, _RATE_US)
-            if ticks_diff(due, self.wake) < 0:
-                self.wake = due
-            hi = self.ceiling_pa - self.rate * self.close_lag_ms // 1000 - 1
-            if hi < self.hi_pa:
-                hold(self.q, bits, self.lo_pa, hi)
+            ceiling(self.q, self.ceiling_pa, self.close_lag_ms)
 
     def _update(self, now_us, p_pa, ref_pa):
         # The full tick, in parts that each keep a frame of at most 11 words (a larger one comes

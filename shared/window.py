@@ -1,6 +1,6 @@
 # A controller's quiet window: the ticks on which update() would drive the same valve bits and
 # change nothing but its books, as the last full update() found them.  Every controller keeps
-# one (an int32 array, LAYOUT below), opens it at the end of a full update and calls quiet()
+# one (an int32 array of the fields below), opens it at the end of a full update and calls quiet()
 # first in every update(); the board's tick (firmware/tick.py) calls quiet() itself, so on a
 # quiet tick no Python method runs.  A board compiles this module as viper code (host/flash.py);
 # elsewhere it runs as it is, with the same results (the viper subset of Python, ints below
@@ -11,7 +11,9 @@
 # the reference at REF (or, with SMALL, moved by less than JUMP: not a step, and REF follows).
 # With BOOKS it also counts the reading into a block (N readings, their SUM; a block's first
 # and last reading need the full update: N must lie in 1..NMAX-1) and renews the pressure's
-# rate (Pa/s) once RATE_US have passed since RATE_AT.
+# rate (Pa/s) once RATE_US have passed since RATE_AT.  With a CEIL (inverse-plus's RESIDUAL
+# during a charge) it holds only while the reading, run on at that rate for LAG ms, stays below.
+
 
 from array import array
 
@@ -36,9 +38,9 @@ _RATE_US = const(12)
 _RATE_AT = const(13)  # ticks, 30 bits
 _RATE_P = const(14)
 _RATE = const(15)
-_SIZE = const(16)
-LAYOUT = (_ON, _WAKE, _LO, _HI, _BITS, _REF, _SMALL, _JUMP, _BOOKS, _N, _NMAX, _SUM, _RATE_US, _RATE_AT, _RATE_P,
-          _RATE, _SIZE)
+_CEIL = const(16)
+_LAG = const(17)
+_SIZE = const(18)
 BOOKS = (_ON, _REF, _N, _SUM, _RATE_AT, _RATE_P, _RATE)  # what a full update reads back, in this order
 _MASK = const(0x3FFFFFFF)
 _HALF = const(0x20000000)
@@ -63,11 +65,17 @@ def quiet(q, now_us: int, p: int, ref: int) -> int:
         n = s[_N]
         if n <= 0 or n >= s[_NMAX] - 1:
             return 0
+        rate = ((s[_RATE] + _HALF) & _MASK) - _HALF
+        el = (now - s[_RATE_AT]) & _MASK
+        due = el >= s[_RATE_US] and el < _HALF
+        if due:
+            rate = (p - (((s[_RATE_P] + _HALF) & _MASK) - _HALF)) * 1000 // (el // 1000)
+        if s[_CEIL] != 0 and p + rate * s[_LAG] // 1000 >= s[_CEIL]:
+            return 0
         s[_N] = n + 1
         s[_SUM] += p
-        el = (now - s[_RATE_AT]) & _MASK
-        if el >= s[_RATE_US] and el < _HALF:
-            s[_RATE] = (p - (((s[_RATE_P] + _HALF) & _MASK) - _HALF)) * 1000 // (el // 1000)
+        if due:
+            s[_RATE] = rate
             s[_RATE_P] = p
             s[_RATE_AT] = now
     s[_REF] = ref
@@ -92,6 +100,7 @@ def hold(q, bits: int, lo: int, hi: int):
     s[_BITS] = bits
     s[_LO] = lo
     s[_HI] = hi
+    s[_CEIL] = 0
 
 
 def until(q, wake_us: int, ref: int):
@@ -114,3 +123,10 @@ def books(q, nmax: int, rate_us: int):
     s[_BOOKS] = 1
     s[_NMAX] = nmax
     s[_RATE_US] = rate_us
+
+
+def ceiling(q, ceil_pa: int, lag_ms: int):
+    # ... and while the reading, run on at the rate for lag_ms, stays below ceil_pa.
+    s = ptr32(q)
+    s[_CEIL] = ceil_pa
+    s[_LAG] = lag_ms

@@ -8,7 +8,7 @@ its locals, value stack and exception handlers on the C stack when they fit in 1
 (VM_MAX_STATE_ON_STACK in py/objfun.c) and takes them from the heap, and frees them, on every
 call otherwise.  On an RP2040 that costs about as much as a second call (tools/board_cost.py), and
 heap_lock() cannot show it: a locked heap makes the VM fall back to the C stack.  The sizes come
-from the function prelude of what mpy-cross compiles: n_state words plus 2 per exception
+from the function prelude of what mpy-cross compiles: n_state words plus 3 per exception
 handler (mp_exc_stack_t), mapped onto names by the order of scopes in the source.
 """
 
@@ -25,6 +25,7 @@ sys.path.insert(0, str(ROOT))
 from host.toolchain import find  # noqa: E402
 
 MAX_WORDS = 11
+_EXC_WORDS = 3  # py/bc.h mp_exc_stack_t: handler, val_sp, prev_exc (a try costs 3 words)
 # What the control loop runs every tick, or every decision period (file: qualified names).
 # firmware/tick.py and shared/window.py are not among them: a board runs them as viper code, whose
 # frame is on the C stack whatever its size (host/flash.py).
@@ -39,7 +40,8 @@ TICK = {
     "shared/controllers.py": ("Off.update", "Off.full", "Off._hold"),
     "shared/hysteresis.py": ("Hysteresis.update", "Hysteresis.full", "Hysteresis._limit", "Hysteresis._hold"),
     "shared/inverse.py": ("Inverse.update", "Inverse.full", "Inverse._plan", "Inverse._update"),
-    "shared/inverse_plus.py": ("InversePlus.update", "InversePlus.full", "InversePlus._take_books",
+    "shared/inverse_plus.py": ("InversePlus.update", "InversePlus.full", "InversePlus._idle_decision",
+                               "InversePlus._look_idle", "InversePlus._take_books",
                                "InversePlus._plan", "InversePlus._plan_pulse", "InversePlus._update",
                                "InversePlus._books", "InversePlus._is_step", "InversePlus._slope",
                                "InversePlus._track", "InversePlus._track_close", "InversePlus._look",
@@ -154,7 +156,7 @@ def _walk(py, raw, prefix, out, path):
         name = prefix + "." + k.name if prefix and hasattr(k, "name") else getattr(k, "name", type(k).__name__)
         if c["sig"] and isinstance(k, (ast.FunctionDef, ast.AsyncFunctionDef)):
             s, e = c["sig"]
-            out[name] = s + 2 * e
+            out[name] = s + _EXC_WORDS * e
         _walk(k, c, name, out, path)
 
 

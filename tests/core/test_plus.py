@@ -590,7 +590,8 @@ def short_path_run(name, opts, force_full):
         plant.step(out)
         outs.append(out)
         now = ticks_add(now, TICK)
-    learnt = (getattr(ctl, "settle_est_us", 0), getattr(ctl, "pulses", 0), bytes(lut.data))
+    learnt = (getattr(ctl, "settle_est_us", 0), getattr(ctl, "pulses", 0), getattr(ctl, "next_decision", 0),
+              bytes(lut.data))
     return outs, full[0], learnt
 
 

@@ -13,7 +13,7 @@ from firmware.hal import AnalogReference, AnalogSSC, Buttons, I2cSSC, SerialRefe
 from firmware.sequence import Sequence
 from firmware.server import Server
 from firmware.store import Store
-from firmware.tick import tick
+from firmware.tick import tick_all
 from shared.compat import ticks_add, ticks_diff
 from shared.controllers import config as controller_config
 from shared.lut import Lut
@@ -209,9 +209,7 @@ class Board:
         # comes from the heap on every call.
         self.last_step = now_us
         supply = 0 if self.supply is None else self._supply()
-        chs = self.channels
-        for k in range(len(chs)):  # a range loop keeps no iterator on the frame
-            tick(chs[k], now_us, supply)  # Channel.tick's work, one call the less
+        tick_all(self.channels, now_us, supply)  # every Channel.tick, in one call
         if ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
             self._persist_idle(now_us)
         if self.pump is not None:

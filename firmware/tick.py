@@ -122,6 +122,15 @@ _FROZEN_RUN = const(40)  # ... or a valve set to work on a reading this long unc
 _FROZEN_CLOSED = const(1500)  # ... or at all, mean the sensor froze
 
 
+def tick_all(chs, now_us: int, supply_pa: int):
+    # Every channel's tick (Board.step): a loop here costs a board less than in bytecode.
+    n = int(len(chs))
+    k = 0
+    while k < n:
+        tick(chs[k], now_us, supply_pa)
+        k += 1
+
+
 def tick(ch, now_us: int, supply_pa: int) -> int:
     # One tick of channel ch (firmware/channel.py), over its state ch.st.  Returns the valve bits
     # driven.  The reference, the sensor and the controller are ch's objects; the rare paths

@@ -38,8 +38,8 @@
 #             dead zone's edge (the shortest pulse lands that close).
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
-# (shared/window.py) keeps those, full() runs the others and opens the next window (_plan), and
-# a decision that cannot act only moves it (_idle_decision); bit-exact: tests/core/test_plus.py.
+# (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs
+# the others and opens the next window (_plan).  Bit-exact: tests/core/test_plus.py.
 # Integers only; update() allocates nothing.
 
 from shared.adapt import Adapter
@@ -49,7 +49,7 @@ from shared.pulse import PULSE, SETTLE, PulseTimer
 from shared.safety import OK
 from shared.supply import SCALE_ONE, scale
 from shared.valves import CHARGE, DISCHARGE
-from shared.window import BOOKS, books, ceiling, hold, quiet, shut, small_moves, until, window
+from shared.window import BOOKS, books, ceiling, decisions, hold, quiet, shut, small_moves, until, window
 
 RESIDUAL = const(1)
 TRACK = const(2)
@@ -119,7 +119,13 @@ _REST = const(0)
 _RELAX = const(1)
 _MASK = const((1 << 30) - 1)  # the window keeps ticks to 30 bits
 _HALF = const(1 << 29)
-W_ON, W_REF, W_N, W_SUM, W_RATE_AT, W_RATE_P, W_RATE = BOOKS
+W_ON, W_REF, W_N, W_SUM, W_BLOCK_AT, W_RATE_AT, W_RATE_P, W_RATE, W_NEXT = BOOKS
+
+
+def _since(now_us, at):
+    # The tick the window kept as at (30 bits, compared modulo 2**30 like the ticks before now_us).
+    el = ((now_us & _MASK) - at) & _MASK
+    return ticks_add(now_us, -el if el < _HALF else _MASK - el + 1)
 
 
 def _meta_int(meta, key):
@@ -156,7 +162,7 @@ class InversePlus:
         self.hi_pa = safety.max_pa
         self.small_moves = opts & TRACK != 0  # reference moves below JUMP_PA are no steps
         self.q = window()  # the ticks on which update() only keeps books (shared/window.py)
-        books(self.q, _BLOCK, _RATE_US)
+        books(self.q, _BLOCK, _RATE_US, period_us)
         if self.small_moves:
             small_moves(self.q, JUMP_PA)
         self.timer = PulseTimer(min(lut.max_on_us, safety.max_on_us))
@@ -410,41 +416,10 @@ class InversePlus:
 
     def full(self, now_us, p_pa, ref_pa):
         if self.q[W_ON]:
-            r = self._idle_decision(now_us, p_pa, ref_pa)
-            if r:
-                return r - 1
             self._take_books(now_us)
         bits = self._update(now_us, p_pa, ref_pa)
         self._plan(now_us, bits)
         return bits
-
-    def _idle_decision(self, now_us, p_pa, ref_pa):
-        # A decision that would change nothing but its own time, on a tick the window would
-        # otherwise keep (its other ends, self.wake, not reached; the reference where the window
-        # has it): no slope to follow, and a pulse on (no look at the error) or the last one
-        # relaxing with its look not yet due.  Then only the window moves, to the next decision:
-        # 1 + the valve bits, or 0 (nothing changed) for the full update.
-        if ticks_diff(now_us, self.next_decision) < 0 or ticks_diff(now_us, self.wake) >= 0 or ref_pa != self.q[W_REF]:
-            return 0
-        if self.slope or self.accel or self.turn or ref_pa != self.ref_then:
-            return 0
-        if self.timer.state != PULSE:
-            if self.phase != _RELAX or self.timer.state or not self._look_idle(now_us, ref_pa):
-                return 0
-        nxt = ticks_add(now_us, self.period_us)
-        until(self.q, nxt if ticks_diff(nxt, self.wake) < 0 else self.wake, ref_pa)
-        r = quiet(self.q, now_us, p_pa, ref_pa)
-        if r:
-            self.next_decision = nxt
-        return r
-
-    def _look_idle(self, now_us, ref_pa):
-        # _ready() false and changing nothing, for the last pulse relaxing (waited deferred).
-        w = ticks_diff(now_us, self.last_now)
-        w = self.waited + w if w > 0 else self.waited
-        if not self.opts & RESIDUAL:
-            return not self.fresh and w < self.lut.settle_us
-        return ref_pa == self.look_ref and not (self.residual_due and (self.settled_ok or w >= self.settle_est_us))
 
     def _take_books(self, now_us):
         # The books the open window kept since the last full update.
@@ -452,17 +427,18 @@ class InversePlus:
         self.last_ref = q[W_REF]
         self.n = q[W_N]
         self.sum = q[W_SUM]
-        el = ((now_us & _MASK) - q[W_RATE_AT]) & _MASK  # modulo 2**30, as the window keeps it
-        self.rate_at = ticks_add(now_us, -el if el < _HALF else _MASK - el + 1)
+        self.block_at = _since(now_us, q[W_BLOCK_AT])
+        self.rate_at = _since(now_us, q[W_RATE_AT])
+        self.next_decision = _since(now_us, q[W_NEXT])
         self.rate_p = q[W_RATE_P]
         self.rate = q[W_RATE]
 
     def _plan(self, now_us, bits):
         # After a full update: the window holds while no limit is in play and no tracking runs,
-        # with the valves closed and the timer idle or with the timer's pulse on, until the
-        # next decision or its other ends (self.wake): the end of the relaxation watch (waited
-        # reaching 4 settle times), and for a pulse its end and the safety cap; a RESIDUAL
-        # charge only while it runs on to below the ceiling (_books closes it there).
+        # with the valves closed and the timer idle or with the timer's pulse on, until a
+        # decision that may act or its other ends (self.wake): the end of the relaxation watch
+        # (waited reaching 4 settle times), and for a pulse its end and the safety cap; a
+        # RESIDUAL charge only while it runs on to below the ceiling (_books closes it there).
         t = self.timer
         q = self.q
         if self.safety.state != OK or self.tracking or bits != t.valve or t.state == SETTLE:
@@ -479,12 +455,39 @@ class InversePlus:
                 return
             if ticks_diff(ticks_add(now_us, left), self.wake) < 0:
                 self.wake = ticks_add(now_us, left)
-        until(q, self.next_decision if ticks_diff(self.next_decision, self.wake) < 0 else self.wake, self.last_ref)
+        self._open(now_us)
+
+    def _open(self, now_us):
+        # The window's end, decisions and books, as this full update leaves them.
+        q = self.q
+        until(q, self.wake, self.last_ref)
+        decisions(q, self.next_decision, self._idle_until(now_us), self.ref_then)
         q[W_N] = self.n
         q[W_SUM] = self.sum
+        q[W_BLOCK_AT] = self.block_at & _MASK
         q[W_RATE_AT] = self.rate_at & _MASK
         q[W_RATE_P] = self.rate_p
         q[W_RATE] = self.rate
+
+    def _idle_until(self, now_us):
+        # Until when the coming decisions cannot act (no slope to follow, and a pulse on, no look
+        # at the error, or the last one relaxing with its look not yet due): the window moves
+        # over them.  now_us: the next may act.
+        if self.slope or self.accel or self.turn or self.last_ref != self.ref_then:
+            return now_us
+        if self.timer.state == PULSE:
+            return ticks_add(now_us, _LONG_US)
+        if self.phase != _RELAX or self.timer.state:
+            return now_us
+        if not self.opts & RESIDUAL:
+            left = 0 if self.fresh else self.lut.settle_us - self.waited
+        elif self.last_ref != self.look_ref or (self.residual_due and self.settled_ok):
+            left = 0
+        elif self.residual_due:
+            left = self.settle_est_us - self.waited
+        else:
+            left = _LONG_US
+        return ticks_add(now_us, left) if left > 0 else now_us
 
     def _plan_pulse(self, bits):
         # A pulse's ends: its deadline and the safety cap; a RESIDUAL charge's ceiling.

@@ -9,10 +9,12 @@
 #
 # The window holds while it is on, before its end (WAKE), with the reading within LO..HI and
 # the reference at REF (or, with SMALL, moved by less than JUMP: not a step, and REF follows).
-# With BOOKS it also counts the reading into a block (N readings, their SUM; a block's first
-# and last reading need the full update: N must lie in 1..NMAX-1) and renews the pressure's
+# With BOOKS it also counts the reading into a block (N readings, their SUM, the first at
+# BLOCK_AT; a block's last reading needs the full update: N must lie below NMAX-1) and renews the pressure's
 # rate (Pa/s) once RATE_US have passed since RATE_AT.  With a CEIL (inverse-plus's RESIDUAL
 # during a charge) it holds only while the reading, run on at that rate for LAG ms, stays below.
+# With a PERIOD it also keeps the decisions that cannot act: one falls due at NEXT, and before
+# IDLE_UNTIL, on a reference still at THEN, it only moves NEXT on by PERIOD.
 
 
 from array import array
@@ -40,8 +42,13 @@ _RATE_P = const(14)
 _RATE = const(15)
 _CEIL = const(16)
 _LAG = const(17)
-_SIZE = const(18)
-BOOKS = (_ON, _REF, _N, _SUM, _RATE_AT, _RATE_P, _RATE)  # what a full update reads back, in this order
+_BLOCK_AT = const(18)  # ticks, 30 bits
+_PERIOD = const(19)
+_NEXT = const(20)  # ticks, 30 bits
+_IDLE_UNTIL = const(21)  # ticks, 30 bits
+_THEN = const(22)
+_SIZE = const(23)
+BOOKS = (_ON, _REF, _N, _SUM, _BLOCK_AT, _RATE_AT, _RATE_P, _RATE, _NEXT)  # what a full update reads back
 _MASK = const(0x3FFFFFFF)
 _HALF = const(0x20000000)
 
@@ -61,9 +68,14 @@ def quiet(q, now_us: int, p: int, ref: int) -> int:
     if d != 0:
         if s[_SMALL] == 0 or d >= s[_JUMP] or d <= -s[_JUMP]:
             return 0
+    decide = 0
+    if s[_PERIOD] != 0 and ((now - s[_NEXT]) & _MASK) < _HALF:
+        if ((now - s[_IDLE_UNTIL]) & _MASK) < _HALF or ref != ((s[_THEN] + _HALF) & _MASK) - _HALF:
+            return 0  # a decision that may act
+        decide = 1
     if s[_BOOKS]:
         n = s[_N]
-        if n <= 0 or n >= s[_NMAX] - 1:
+        if n >= s[_NMAX] - 1:
             return 0
         rate = ((s[_RATE] + _HALF) & _MASK) - _HALF
         el = (now - s[_RATE_AT]) & _MASK
@@ -72,12 +84,16 @@ def quiet(q, now_us: int, p: int, ref: int) -> int:
             rate = (p - (((s[_RATE_P] + _HALF) & _MASK) - _HALF)) * 1000 // (el // 1000)
         if s[_CEIL] != 0 and p + rate * s[_LAG] // 1000 >= s[_CEIL]:
             return 0
+        if n == 0:
+            s[_BLOCK_AT] = now
         s[_N] = n + 1
         s[_SUM] += p
         if due:
             s[_RATE] = rate
             s[_RATE_P] = p
             s[_RATE_AT] = now
+    if decide:
+        s[_NEXT] = (now + s[_PERIOD]) & _MASK
     s[_REF] = ref
     return s[_BITS] + 1
 
@@ -117,12 +133,22 @@ def small_moves(q, jump_pa: int):
     s[_JUMP] = jump_pa
 
 
-def books(q, nmax: int, rate_us: int):
-    # Keep a block count and sum (N of at most nmax readings) and the rate over rate_us.
+def books(q, nmax: int, rate_us: int, period_us: int):
+    # Keep a block count and sum (N of at most nmax readings), the rate over rate_us, and the
+    # decisions every period_us.
     s = ptr32(q)
     s[_BOOKS] = 1
     s[_NMAX] = nmax
     s[_RATE_US] = rate_us
+    s[_PERIOD] = period_us
+
+
+def decisions(q, next_us: int, idle_until_us: int, then: int):
+    # The next decision is due at next_us; before idle_until_us, on the reference then, it cannot act.
+    s = ptr32(q)
+    s[_NEXT] = next_us & _MASK
+    s[_IDLE_UNTIL] = idle_until_us & _MASK
+    s[_THEN] = then
 
 
 def ceiling(q, ceil_pa: int, lag_ms: int):

@@ -477,8 +477,10 @@ class InversePlus:
             return now_us
         if self.timer.state == PULSE:
             return ticks_add(now_us, _LONG_US)
-        if self.phase != _RELAX or self.timer.state:
+        if self.timer.state:
             return now_us
+        if self.phase == _REST:
+            return self._rest_idle(now_us)
         if not self.opts & RESIDUAL:
             left = 0 if self.fresh else self.lut.settle_us - self.waited
         elif self.last_ref != self.look_ref or (self.residual_due and self.settled_ok):
@@ -488,6 +490,33 @@ class InversePlus:
         else:
             left = _LONG_US
         return ticks_add(now_us, left) if left > 0 else now_us
+
+    def _rest_idle(self, now_us):
+        # At rest a decision looks at the error (_ready, _fire): it cannot act while the reading
+        # stays within the band where the error is below the table's resolution (twice it with
+        # RESIDUAL), so the window is narrowed to that band (from zone_floor: the least
+        # resolution over it, so exact, not an estimate).
+        if self.opts & RESIDUAL:
+            if self.residual_due or self.last_ref != self.look_ref:
+                return now_us
+            k = 2
+        elif self.fresh:
+            return now_us
+        else:
+            k = 1
+        lo = self.last_ref - self._band(k, 1) + 1
+        hi = self.last_ref + self._band(k, -1) - 1
+        hold(self.q, 0, lo if lo > self.lo_pa else self.lo_pa, hi if hi < self.hi_pa else self.hi_pa)
+        return ticks_add(now_us, _LONG_US)
+
+    def _band(self, k, side):
+        # How far below (side 1) or above (-1) the reference every reading has an error under k
+        # times the resolution: k times the least resolution over that stretch.
+        ref = self.last_ref
+        z = self.lut.zone_floor(side, ref, ref)
+        z = ref - side * k * z  # the stretch's far end, if the resolution were all that of ref
+        z = self.lut.zone_floor(side, z, ref) if side > 0 else self.lut.zone_floor(side, ref, z)
+        return k * z
 
     def _plan_pulse(self, bits):
         # A pulse's ends: its deadline and the safety cap; a RESIDUAL charge's ceiling.

@@ -54,6 +54,25 @@ class Lut:
         self._locate(t, p_pa)
         return self._zone(t)
 
+    def zone_floor(self, err_pa, lo_pa, hi_pa):
+        # The least resolution of the table err_pa calls for over readings lo_pa..hi_pa: every
+        # interpolated one there lies between its rows' entries, so none is smaller.
+        t = self.infl if err_pa >= 0 else self.defl
+        self._locate(t, hi_pa)
+        hi_pa = t.dz_off + 2 * (self._i + 1)  # the last row entry that counts, its offset
+        self._locate(t, lo_pa)
+        return self._zone_min(t.buf, t.dz_off + 2 * self._i, hi_pa)
+
+    def _zone_min(self, buf, o, end):
+        # The least of the 16-bit dead-zone entries at offsets o..end of buf.
+        z = 65535
+        while o <= end:
+            v = buf[o] | (buf[o + 1] << 8)
+            if v < z:
+                z = v
+            o += 2
+        return z
+
     def _locate_e(self, t, e):
         # _locate's clamping along the error axis (kept apart: the hot path returns no tuple)
         de = t.de_pa

@@ -93,7 +93,8 @@ def quiet(q, now_us: int, p: int, ref: int) -> int:
             s[_RATE_P] = p
             s[_RATE_AT] = now
     if decide:
-        s[_NEXT] = (now + s[_PERIOD]) & _MASK
+        d = _MASK - now  # (now + PERIOD) & _MASK, no intermediate reaching 2**30
+        s[_NEXT] = now + s[_PERIOD] if s[_PERIOD] <= d else s[_PERIOD] - d - 1
     s[_REF] = ref
     return s[_BITS] + 1
 

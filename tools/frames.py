@@ -41,7 +41,8 @@ TICK = {
     "shared/hysteresis.py": ("Hysteresis.update", "Hysteresis.full", "Hysteresis._limit", "Hysteresis._hold"),
     "shared/inverse.py": ("Inverse.update", "Inverse.full", "Inverse._plan", "Inverse._update"),
     "shared/inverse_plus.py": ("InversePlus.update", "InversePlus.full", "InversePlus._take_books", "_since",
-                               "InversePlus._idle_until", "InversePlus._open",
+                               "InversePlus._idle_until", "InversePlus._open", "InversePlus._rest_idle",
+                               "InversePlus._band",
                                "InversePlus._plan", "InversePlus._plan_pulse", "InversePlus._update",
                                "InversePlus._books", "InversePlus._is_step", "InversePlus._slope",
                                "InversePlus._track", "InversePlus._track_close", "InversePlus._look",
@@ -50,7 +51,7 @@ TICK = {
                                "InversePlus._conclude", "InversePlus._far", "InversePlus._base"),
     "shared/pulse.py": ("PulseTimer.update", "PulseTimer.start"),
     "shared/safety.py": ("Safety.limit", "Safety.quiet_until"),
-    "shared/lut.py": ("Lut.on_time_us", "Lut.resolution_pa"),
+    "shared/lut.py": ("Lut.on_time_us", "Lut.resolution_pa", "Lut.zone_floor", "Lut._zone_min"),
 }
 _SCOPES = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.Lambda, ast.ListComp, ast.SetComp,
            ast.DictComp, ast.GeneratorExp)

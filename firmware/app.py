@@ -210,8 +210,6 @@ class Board:
         self.last_step = now_us
         supply = 0 if self.supply is None else self._supply()
         tick_all(self.channels, now_us, supply)  # every Channel.tick, in one call
-        if ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
-            self._persist_idle(now_us)
         if self.pump is not None:
             self._pump_check()
         if self.server.exp_channel >= 0 or self.server.stream_us:
@@ -220,6 +218,8 @@ class Board:
         if self.serial_in <= 0:
             self.serial_in = SERIAL_TICKS
             self._serve(now_us)
+            if ticks_diff(now_us, self.persisted_at) >= PERSIST_US:
+                self._persist_idle(now_us)
         if self.wdt is not None:
             self.wdt.feed()
 

@@ -101,11 +101,13 @@ class Channel:
             self.faults |= F_NOLUT
             self.controller_name = "off"
             self.ctl = make("off", self.cfg)
+            self.q = self.ctl.q
             self.st[_FEEDS] = 0
             return "channel %d has no valid LUT (%s)" % (self.index, self.lut_error or "none loaded")
         self.faults &= ~F_NOLUT
         self.controller_name = name
         self.ctl = make(name, self.cfg, self.lut)
+        self.q = self.ctl.q  # its quiet window, which the tick checks first
         self.st[_FEEDS] = 1 if name == "inverse-plus" else 0  # its SUPPLY option reads the receiver
         if self.timed and hasattr(self.ctl, "timer"):
             self.ctl.timer.hw = self._hw

@@ -68,7 +68,7 @@ class AnalogSSC:
         self.s[_S_FAULT_HI] = full * 39 // 40
 
     def read(self):
-        return sense(self)
+        return sense(self, self.s)
 
 
 class I2cSSC:
@@ -86,7 +86,7 @@ class I2cSSC:
         self.s[_S_K] = (range_pa << _Q12) // (_SSC_I2C_MAX - _SSC_I2C_MIN)
 
     def read(self):
-        return sense(self)
+        return sense(self, self.s)
 
 
 class SerialReference:

@@ -150,7 +150,8 @@ def tick(ch, now_us: int, supply_pa: int) -> int:
     else:
         ref = int(ch.reference.ref_pa)
     sensor = ch.sensor
-    p = int(sense(sensor))
+    ss = sensor.s
+    p = int(sense(sensor, ss))
     max_pa = ((s[_MAX_PA] + _HALF) & _MASK) - _HALF
     s[_P] = p
     if ref != ((s[_REF] + _HALF) & _MASK) - _HALF:
@@ -162,7 +163,7 @@ def tick(ch, now_us: int, supply_pa: int) -> int:
         d = (now - s[_REF_AT]) & _MASK
         if d >= _REFILL_STEADY_US and d < _HALF:
             s[_STEADY] = 1  # latched: ticks wrap
-    if ptr32(sensor.s)[_S_FAULT]:
+    if ptr32(ss)[_S_FAULT]:
         s[_FAULTS] |= _F_SENSOR
     if (s[_FAULTS] & (_F_SENSOR | _F_NOISY | _F_FROZEN)) == 0:
         last = ((s[_LAST_P] + _HALF) & _MASK) - _HALF
@@ -223,13 +224,13 @@ def tick(ch, now_us: int, supply_pa: int) -> int:
         ch.halt(p)
         return s[_OUT]
     if s[_MODE] == _CONTROL:
-        ctl = ch.ctl
-        if s[_FEEDS]:
-            ctl.supply_pa = supply_pa
-        r = int(quiet(ctl.q, now_us, p, ref))  # ctl.update(), without a Python call on a quiet tick
+        r = int(quiet(ch.q, now_us, p, ref))  # ctl.update(), without a Python call on a quiet tick
         if r != 0:
             bits = r - 1
         else:
+            ctl = ch.ctl
+            if s[_FEEDS]:
+                ctl.supply_pa = supply_pa  # read only by a full update (a pulse's supply scaling)
             bits = int(ctl.full(now_us, p, ref))
         if bits != s[_OUT] and bits != 0:
             _refill(st, now, bits)
@@ -240,12 +241,13 @@ def tick(ch, now_us: int, supply_pa: int) -> int:
     return s[_OUT]
 
 
-def sense(sensor) -> int:
-    # One reading of sensor (firmware/hal.py), in Pa; its counts and fault go to sensor.s.  I2C:
+def sense(sensor, ss) -> int:
+    # One reading of sensor (firmware/hal.py), in Pa; its counts and fault go to its state ss
+    # (sensor.s, passed in: the tick reads the fault there too).  I2C:
     # status 0 is normal, 2 (stale) and 3 (diagnostic) or a bus error (NAK) are faults.
     # Analog: Vout = Vs (0.1 + 0.8 P / Pmax); outside 2.5-97.5 % of the range, an open or
     # shorted wire.
-    s = ptr32(sensor.s)
+    s = ptr32(ss)
     if s[_S_I2C]:
         try:
             sensor.i2c.readfrom_into(s[_S_ADDR], sensor.buf)

@@ -242,10 +242,12 @@ def board_cost_section():
         return ["## The tick on a Pico", "", "(no MicroPython unix port on this platform)", ""]
     res = board_cost.measure()
     return ["## The tick on a Pico (tools/board_cost.py)", "",
-            "`python tools/board_cost.py`: `Board.step` on a fake machine under the unix port (1 channel on an analog "
-            "sensor, 4 on I2C sensors; the fake plant's own cost subtracted), x86 instructions from callgrind "
-            f"(a long run less a short one), and the RP2040 estimate: {res['estimate']} (the factor is fitted to "
-            "the rp2 emulator's figures of issue #23; tools/board_cost.py gives them).", ""] + board_cost.table(res) + [""]
+            "`python tools/board_cost.py`: `Board.step` on a fake machine under the unix port, built as `make flash` "
+            "builds it for a board (mpy-cross bytecode, the tick's modules as viper code, here for x64), 1 channel on "
+            "an analog sensor, 4 on I2C sensors; the fake plant's own cost subtracted; x86 instructions from "
+            f"callgrind (a long run less a short one), and the RP2040 estimate: {res['estimate']} (the bytecode "
+            "factor is fitted to the rp2 emulator's figures of issue #23, the viper one read from the code sizes; "
+            "tools/board_cost.py gives both).", ""] + board_cost.table(res) + [""]
 
 
 def vboard_section():

@@ -58,6 +58,17 @@ def mpy_cross_version():
     return (int(m.group(1)), int(m.group(2))) if m else None
 
 
+def local_arch():
+    """The mpy-cross -march name for the native code of this machine's MicroPython unix port (the
+    virtual board's), or None (no unix port, or one that runs no native code)."""
+    exe = tool("micropython")
+    if not exe:
+        return None
+    r = subprocess.run([exe, "-c", "import sys; print(sys.implementation._mpy >> 10)"], capture_output=True, text=True)
+    n = int(r.stdout) if r.returncode == 0 and r.stdout.strip().isdigit() else 0
+    return ARCHS[n] if n < len(ARCHS) else None
+
+
 def build(dest=BUILD, bytecode=True, board="pico", arch=None):
     """Lay out the board's file system in dest: .mpy (or .py), main.py and config.json.  With
     arch (an mpy-cross -march name), the VIPER modules are native code for it."""

@@ -175,6 +175,8 @@ class InversePlus:
             self.cal_supply_pa = 0  # no calibration supply recorded: no compensation
         self.supply_pa = 0  # the receiver sensor's reading, set by the caller
         self.settle_est_us = lut.settle_us  # learned; starts at the calibration's wait
+        self.band_ref = None  # the reference whose dead band at rest is band_lo..band_hi
+        self.band_lo = self.band_hi = 0
         self.reset()
 
     def reset(self):
@@ -504,9 +506,13 @@ class InversePlus:
             return now_us
         else:
             k = 1
-        lo = self.last_ref - self._band(k, 1) + 1
-        hi = self.last_ref + self._band(k, -1) - 1
-        hold(self.q, 0, lo if lo > self.lo_pa else self.lo_pa, hi if hi < self.hi_pa else self.hi_pa)
+        if self.band_ref != self.last_ref:  # once per reference (the dead zones never adapt)
+            self.band_ref = self.last_ref
+            lo = self.last_ref - self._band(k, 1) + 1
+            self.band_lo = lo if lo > self.lo_pa else self.lo_pa
+            hi = self.last_ref + self._band(k, -1) - 1
+            self.band_hi = hi if hi < self.hi_pa else self.hi_pa
+        hold(self.q, 0, self.band_lo, self.band_hi)
         return ticks_add(now_us, _LONG_US)
 
     def _band(self, k, side):

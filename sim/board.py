@@ -112,9 +112,9 @@ class VirtualBoard:
         self.ipc_root = Path(tempfile.mkdtemp(prefix="pneu-vboard-"))
         self.generation = 0  # each interpreter gets FIFOs of its own: no reply reaches the wrong one
         if not blank:
-            from host.flash import build
+            from host.flash import build, local_arch
 
-            build(self.fs)
+            build(self.fs, arch=local_arch())  # as make flash builds it for this board: the tick in viper
         self.fs.mkdir(parents=True, exist_ok=True)
         self.host_master, self.host_slave = pty.openpty()
         tty.setraw(self.host_slave)

@@ -35,12 +35,15 @@ def test_core_cases_on_micropython(runner):
 @needs_micropython
 @needs_mpy_cross
 def test_core_cases_on_the_boards_build_with_the_tick_in_viper(tmp_path):
-    # What `make flash` installs, built for this machine (x64): every board module as mpy-cross
+    # What `make flash` installs, built for this machine (x64 here): every board module as mpy-cross
     # bytecode and the tick's modules as viper code, as a Pico gets them for armv6m.  The same
     # cases pass, so the viper tick and quiet window decide as the source does everywhere else.
-    from host.flash import VIPER, build
+    from host.flash import VIPER, build, local_arch
 
-    dest = build(tmp_path / "board", arch="x64")
+    arch = local_arch()
+    if arch is None:
+        pytest.skip("this unix port runs no native code")
+    dest = build(tmp_path / "board", arch=arch)
     probe = tmp_path / "probe.py"
     probe.write_text("import firmware.tick, shared.window\nprint(firmware.tick.__file__, shared.window.__file__)\n")
     r = run_micropython(probe, first=dest)

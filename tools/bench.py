@@ -247,7 +247,9 @@ def board_cost_section():
             "an analog sensor, 4 on I2C sensors; the fake plant's own cost subtracted; x86 instructions from "
             f"callgrind (a long run less a short one), and the RP2040 estimate: {res['estimate']} (the bytecode "
             "factor is fitted to the rp2 emulator's figures of issue #23, the viper one read from the code sizes; "
-            "tools/board_cost.py gives both).", ""] + board_cost.table(res) + [""]
+            "tools/board_cost.py gives both).", ""] + board_cost.table(res) + [
+            "", "How the tick is built, and how its cost came down from the emulator's 849 / 3237 us (1 / 4 channels "
+            "of inverse-plus, before issue #23): docs/firmware.md, \"The tick on a Pico\".", ""]
 
 
 def vboard_section():

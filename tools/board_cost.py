@@ -42,7 +42,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from host.flash import build  # noqa: E402
+from host.flash import build, local_arch  # noqa: E402
 from host.toolchain import find  # noqa: E402
 
 CONTROLLERS = ("off", "hysteresis", "inverse", "inverse-plus")
@@ -99,7 +99,7 @@ def measure(ticks=2500, wall_ticks=5000, workers=2):
     callgrind = shutil.which("valgrind") is not None
     jobs = [(c, k) for c in CHANNELS for k in ("none",) + CONTROLLERS]
     with tempfile.TemporaryDirectory(prefix="pneu-board-") as tmp:
-        board = build(Path(tmp) / "board", arch="x64")  # what make flash installs, for this machine
+        board = build(Path(tmp) / "board", arch=local_arch())  # what make flash installs, for this machine
         wall = {j: _run(board, (j[0], j[1], wall_ticks)) for j in jobs}  # one at a time: wall clock is noisy
         with ThreadPoolExecutor(workers) as pool:
             instr = (dict(zip(jobs, pool.map(lambda j: instructions_per_tick(board, j[0], j[1], ticks), jobs)))

@@ -9,8 +9,8 @@
 #     the unix port's ticks run to 2**62) and compared by their difference modulo 2**30,
 #     (a - b) & _MASK, which is "not before" below _HALF (no intermediate reaches 2**30, a big
 #     int on a 32-bit port's bytecode);
-#   - names of constants begin with "_" (viper folds them), and the layout is exported once,
-#     as the tuple LAYOUT, for firmware/channel.py;
+#   - names of constants begin with "_" (viper folds them); what the rest of the firmware needs
+#     of them is exported once, as tuples (LAYOUT, MODES, FAULT_BITS, SENSOR, SSC_I2C);
 #   - ptr32(a) and ptr8(a) are the buffer itself where viper does not cast it;
 #   - a word that may be negative is read as ((w + _HALF) & _MASK) - _HALF: viper's ptr32 loads
 #     32 bits into a machine word, which on a 64-bit unix port leaves a negative one positive.
@@ -96,7 +96,7 @@ _F_NOISY = const(512)  # the reading jumps up and back (or down and back) furthe
 FAULT_BITS = (_F_OVER, _F_SENSOR, _F_STUCK, _F_NOLUT, _F_LEAK, _F_STALL, _F_FROZEN, _F_DRAIN, _F_SUPPLY, _F_NOISY)
 # a latched fault overrides the controller: all but a missing table
 _HALT = const(_F_OVER | _F_SENSOR | _F_STUCK | _F_LEAK | _F_STALL | _F_FROZEN | _F_DRAIN | _F_SUPPLY | _F_NOISY)
-_CLOSED = const(0)  # shared/valves.py (tests/core/test_tick.py checks that they agree)
+_CLOSED = const(0)  # shared/valves.py (tests/test_tick.py checks that they agree)
 _CHARGE = const(1)
 _DISCHARGE = const(2)
 

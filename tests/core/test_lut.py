@@ -47,6 +47,19 @@ def test_dead_zone_gives_zero():
     assert lut.on_time_us(20000, 0) == 0
 
 
+def test_zone_floor_is_the_least_resolution_over_a_stretch():
+    # inverse-plus narrows its quiet window at rest by it, so it must never exceed the
+    # resolution anywhere in the stretch (and it is attained: a row's entry).
+    lut = Lut(synthetic_blob())
+    for sign in (1, -1):
+        for lo, hi in ((-3000, -100), (0, 0), (1234, 7777), (9000, 31000), (52000, 90000)):
+            z = lut.zone_floor(sign, lo, hi)
+            least = min(lut.resolution_pa(p, sign) for p in range(lo, hi + 1, 37))
+            assert z <= least and z <= lut.resolution_pa(hi, sign), (sign, lo, hi, z, least)
+            row = lut.infl if sign > 0 else lut.defl
+            assert z in [lut.resolution_pa(row.p0_pa + i * row.dp_pa, sign) for i in range(row.np)]
+
+
 def test_saturates_outside_the_grid():
     lut = Lut(synthetic_blob())
     top = P0 + (NP - 1) * DP

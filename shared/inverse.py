@@ -11,7 +11,9 @@ from shared.compat import ticks_add, ticks_diff
 from shared.pulse import IDLE, PulseTimer
 from shared.safety import OK
 from shared.valves import CHARGE, DISCHARGE
-from shared.window import hold, quiet, shut, until, window
+from shared.window import BOOKS, hold, quiet, shut, until, window
+
+W_ON = BOOKS[0]  # the window's open flag
 
 PERIOD_US = 10000  # the paper's 10 ms decision period
 
@@ -44,8 +46,11 @@ class Inverse:
         return False
 
     def update(self, now_us, p_pa, ref_pa):
-        r = quiet(self.q, now_us, p_pa, ref_pa)
-        return r - 1 if r else self.full(now_us, p_pa, ref_pa)
+        if self.q[W_ON]:  # (a shut window costs no call)
+            r = quiet(self.q, now_us, p_pa, ref_pa)
+            if r:
+                return r - 1
+        return self.full(now_us, p_pa, ref_pa)
 
     def full(self, now_us, p_pa, ref_pa):
         # The full update, and the quiet window it leaves (shared/window.py).

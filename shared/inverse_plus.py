@@ -177,6 +177,7 @@ class InversePlus:
         self.settle_est_us = lut.settle_us  # learned; starts at the calibration's wait
         self.band_ref = None  # the reference whose dead band at rest is band_lo..band_hi
         self.band_lo = self.band_hi = 0
+        self.seen_ref = None  # the reference the last plan at rest found
         self.reset()
 
     def reset(self):
@@ -413,8 +414,11 @@ class InversePlus:
         # The quiet window (shared/window.py) keeps the ticks on which nothing but the block sum
         # and the rate moves; waited and last_now wait for the next full update (sums of positive
         # tick differences, saturated at the end, are the same either way).
-        r = quiet(self.q, now_us, p_pa, ref_pa)
-        return r - 1 if r else self.full(now_us, p_pa, ref_pa)
+        if self.q[W_ON]:  # (a shut window costs no call)
+            r = quiet(self.q, now_us, p_pa, ref_pa)
+            if r:
+                return r - 1
+        return self.full(now_us, p_pa, ref_pa)
 
     def full(self, now_us, p_pa, ref_pa):
         if self.q[W_ON]:
@@ -506,7 +510,10 @@ class InversePlus:
             return now_us
         else:
             k = 1
-        if self.band_ref != self.last_ref:  # once per reference (the dead zones never adapt)
+        if self.band_ref != self.last_ref:  # once per reference (the dead zones never adapt) ...
+            if self.seen_ref != self.last_ref:
+                self.seen_ref = self.last_ref  # ... that a second plan finds (not one moving every tick)
+                return now_us
             self.band_ref = self.last_ref
             lo = self.last_ref - self._band(k, 1) + 1
             self.band_lo = lo if lo > self.lo_pa else self.lo_pa

@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from host.flash import local_arch
 from host.link import Link
 from tests.targets import needs_micropython
 from tests.vboard import VBoard, run
@@ -22,6 +23,9 @@ def flashed(tmp_path_factory):
         r = run(["timeout", "120", "make", "-s", "flash", f"PORT={board.port}", "LUT="], timeout=150)
         assert r.returncode == 0, r.stdout + r.stderr
         assert "flashed" in r.stdout
+        # the board said what it runs native code for, and got the tick as viper code for it
+        arch = local_arch()
+        assert (f"the tick in viper for {arch}" if arch else "no native code") in r.stdout, r.stdout
         yield board, d
 
 

@@ -5,7 +5,8 @@
 Bytecode (.mpy) is used when the board's MicroPython reads the mpy-cross output version, and
 plain .py otherwise.  The control tick's modules (VIPER) are compiled as viper code for the
 board's own architecture, which its MicroPython reports (sys.implementation._mpy), where it runs
-native code: the rp2 port on a Pico (armv6m), the ESP32 port (xtensawin).  main.py stays .py
+native code: the rp2 port on a Pico (armv6m), the ESP32 port (xtensawin); as .py, their
+functions are marked @micropython.viper for the board's compiler.  main.py stays .py
 (MicroPython runs it by that name).  The config and LUT blobs go alongside; then the board is
 reset, so it boots into the new firmware.
 """
@@ -69,9 +70,17 @@ def local_arch():
     return ARCHS[n] if n < len(ARCHS) else None
 
 
+def viper_source(text):
+    """A VIPER module's source for a board that compiles .py itself (its MicroPython cannot read
+    this mpy-cross's output): every function marked @micropython.viper, which the board's own
+    compiler then emits as native code, as mpy-cross -X emit=viper would."""
+    return re.sub(r"^def ", "@micropython.viper\ndef ", text, flags=re.M)
+
+
 def build(dest=BUILD, bytecode=True, board="pico", arch=None):
     """Lay out the board's file system in dest: .mpy (or .py), main.py and config.json.  With
-    arch (an mpy-cross -march name), the VIPER modules are native code for it."""
+    arch (an mpy-cross -march name: the board runs native code), the VIPER modules are viper
+    code for it, compiled here or, as .py, by the board."""
     if dest.exists():
         shutil.rmtree(dest)
     exe = tool("mpy-cross") if bytecode else None
@@ -84,6 +93,8 @@ def build(dest=BUILD, bytecode=True, board="pico", arch=None):
                                capture_output=True, text=True)
             if r.returncode != 0:
                 raise FlashError(f"mpy-cross rejects {rel}: {r.stderr.strip()}")
+        elif arch and rel in VIPER:
+            out.write_text(viper_source(src.read_text()))
         else:
             shutil.copy(src, out)
     shutil.copy(ROOT / "firmware/main.py", dest / "main.py")
@@ -140,9 +151,8 @@ def flash(port, board="pico", luts=(), config=None, log=print):
         shutil.copy(config, dest / "config.json")
     for k, lut in enumerate(luts):
         shutil.copy(lut, dest / f"lut{k}.bin")
-    kind = "source .py"
-    if bytecode:
-        kind = "bytecode (mpy v%d.%d)" % cross + (f", the tick in viper for {arch}" if arch else ", no native code")
+    kind = "bytecode (mpy v%d.%d)" % cross if bytecode else "source .py"
+    kind += f", the tick in viper for {arch}" if arch else ", no native code"
     log(f"flashing {port}: {kind}, {sum(1 for _ in dest.rglob('*') if _.is_file())} files")
     cwd = os.getcwd()
     try:

@@ -54,6 +54,28 @@ def test_core_cases_on_the_boards_build_with_the_tick_in_viper(tmp_path):
     assert passed == core_case_count()
 
 
+@needs_micropython
+def test_core_cases_on_a_source_build_with_the_tick_in_viper(tmp_path):
+    # A board whose MicroPython cannot read this mpy-cross's output gets .py sources; the tick's
+    # modules come marked @micropython.viper, and the board's own compiler (the unix port's,
+    # here) emits them as native code.  The same cases pass.
+    from host.flash import VIPER, build, local_arch
+
+    arch = local_arch()
+    if arch is None:
+        pytest.skip("this unix port runs no native code")
+    dest = build(tmp_path / "board", bytecode=False, arch=arch)
+    assert all("@micropython.viper\ndef tick(" in (dest / m).read_text() for m in VIPER[:1])
+    probe = tmp_path / "probe.py"
+    probe.write_text("import firmware.tick\nprint(type(firmware.tick.tick).__name__, firmware.tick.__file__)\n")
+    r = run_micropython(probe, first=dest)
+    assert r.stdout.split()[-1] == str(dest / VIPER[0]), r.stdout + r.stderr
+    r = run_micropython(RUNNER, first=dest)
+    passed, failed = summary(r.stdout)
+    assert failed == 0 and r.returncode == 0, r.stdout[-3000:] + r.stderr
+    assert passed == core_case_count()
+
+
 @needs_wasm
 def test_wasm_port_is_32_bit():
     probe = ROOT / "tests/wasm/probe.py"

@@ -11,19 +11,21 @@ a long run, so boot is not counted, less the fake plant's own cost), and an RP20
 
 The estimate is the interpreter's instructions x RP2040_NS_PER_INSTRUCTION, plus the viper code's
 own instructions x RP2040_NS_PER_NATIVE, plus SERIAL_POLL_US per serial poll and I2C_READ_US per
-I2C sensor read (a bus transaction, which costs time the instructions do not show).  They come from the v1.28.0 rp2 port on a cycle-counting RP2040 emulator (issue #23),
-which measured Board.step of the firmware then (a212edd) at 580 / 608 / 639 / 849 us for 1
-channel on an analog sensor (off / hysteresis / inverse / inverse-plus), 1752 / 1853 / 1992 /
-3237 us for 4, and one select.poll of stdin at 59 us.  This script counted that firmware at
+I2C sensor read (a bus transaction, which costs time the instructions do not show).  The
+bytecode factor and the two terms come from the v1.28.0 rp2 port on a cycle-counting RP2040
+emulator (issue #23), which measured Board.step of the firmware then (a212edd) at 580 / 608 /
+639 / 849 us for 1 channel on an analog sensor (off / hysteresis / inverse / inverse-plus),
+1752 / 1853 / 1992 / 3237 us for 4, and one select.poll of stdin at 59 us.  This script counted that firmware at
 54697 / 55736 / 58388 / 81902 instructions for 1 channel: less the poll, 9.5-9.9 ns each, and
 the median, 9.75, is the factor (within 2 % on every 1-channel figure).  For 4 channels
 (160320 / 168362 / 178267 / 303048 instructions) the factor leaves 33-56 us per channel
 unexplained; its median, 43 us, is the I2C term, and with it the 4-channel figures are within
 3 %.  Those figures are all bytecode.  The viper code has no calibration point: its x86
 instructions (callgrind's, in code with no symbol) count RP2040_NS_PER_NATIVE each, from the
-code mpy-cross writes for both: firmware/tick.py is 9465 bytes of x64 and 5620 of armv6m, about
-1.3 Thumb instructions (2 bytes) per x64 one (4.5 bytes on average), at 1.2 cycles of 8 ns:
-12.5 ns.  It is a small share (the table's "viper" column), so an error there moves the total
+code mpy-cross writes for both: firmware/tick.py is 11953 bytes of .mpy for x64 and 7031 for
+armv6m, shared/window.py 5335 and 3636, which at 2 bytes a Thumb instruction and about 4.5 an
+x64 one is 1.3-1.5 Thumb instructions per x64 one; at 1.2 cycles of 8 ns, 14 ns, the upper
+end.  It is a small share (the table's "viper" column), so an error there moves the total
 little.  Without valgrind the estimate is wall-clock x WALL_FACTOR (about 85x on a quiet machine;
 noisy).  The emulator does not model the flash cache: real silicon is likely no faster.
 """
@@ -48,7 +50,7 @@ from host.toolchain import find  # noqa: E402
 CONTROLLERS = ("off", "hysteresis", "inverse", "inverse-plus")
 CHANNELS = (1, 4)
 RP2040_NS_PER_INSTRUCTION = 9.75
-RP2040_NS_PER_NATIVE = 12.5
+RP2040_NS_PER_NATIVE = 14.0
 SERIAL_POLL_US = 59.0
 I2C_READ_US = 43.0
 WALL_FACTOR = 85.0

@@ -8,7 +8,8 @@ from shared.inverse import PERIOD_US, Inverse
 from shared.inverse_plus import ALL, AUTO, DEFAULT, InversePlus
 from shared.safety import OK, Safety
 from shared.valves import CLOSED
-from shared.window import hold, quiet, shut, until, window
+from shared.window import hold, shut, until, window
+from shared.windowed import Windowed
 
 NAMES = ("off", "hysteresis", "inverse", "inverse-plus")
 NEEDS_LUT = ("inverse", "inverse-plus")
@@ -27,7 +28,7 @@ DEFAULTS = {
 }
 
 
-class Off:
+class Off(Windowed):
     # Valves closed; the safety ceiling still vents.
     def __init__(self, safety):
         self.safety = safety
@@ -35,10 +36,6 @@ class Off:
 
     def reset(self):
         shut(self.q)
-
-    def update(self, now_us, p_pa, ref_pa):
-        r = quiet(self.q, now_us, p_pa, ref_pa)
-        return r - 1 if r else self.full(now_us, p_pa, ref_pa)
 
     def full(self, now_us, p_pa, ref_pa):
         bits = self.safety.limit(now_us, p_pa, CLOSED)

@@ -4,13 +4,14 @@
 
 from shared.safety import OK
 from shared.valves import CHARGE, CLOSED, DISCHARGE
-from shared.window import hold, quiet, shut, until, window
+from shared.window import hold, shut, until, window
+from shared.windowed import Windowed
 
 # Table I: the largest change in 20 ms of open valve, per orifice (um): inflation, deflation, Pa.
 TABLE_I_BANDS_PA = {350: (1380, 620), 600: (7740, 3470), 900: (14420, 6560)}
 
 
-class Hysteresis:
+class Hysteresis(Windowed):
     def __init__(self, band_infl_pa, band_defl_pa, safety):
         self.band_infl_pa = band_infl_pa
         self.band_defl_pa = band_defl_pa
@@ -21,10 +22,6 @@ class Hysteresis:
     def reset(self):
         self.out = CLOSED
         shut(self.q)
-
-    def update(self, now_us, p_pa, ref_pa):
-        r = quiet(self.q, now_us, p_pa, ref_pa)
-        return r - 1 if r else self.full(now_us, p_pa, ref_pa)
 
     def full(self, now_us, p_pa, ref_pa):
         err = ref_pa - p_pa

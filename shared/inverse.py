@@ -11,14 +11,13 @@ from shared.compat import ticks_add, ticks_diff
 from shared.pulse import IDLE, PulseTimer
 from shared.safety import OK
 from shared.valves import CHARGE, DISCHARGE
-from shared.window import BOOKS, hold, quiet, shut, until, window
-
-W_ON = BOOKS[0]  # the window's open flag
+from shared.window import hold, shut, until, window
+from shared.windowed import Windowed
 
 PERIOD_US = 10000  # the paper's 10 ms decision period
 
 
-class Inverse:
+class Inverse(Windowed):
     def __init__(self, lut, safety, period_us=PERIOD_US):
         self.lut = lut
         self.safety = safety
@@ -44,13 +43,6 @@ class Inverse:
             self.pulses += 1
             return True
         return False
-
-    def update(self, now_us, p_pa, ref_pa):
-        if self.q[W_ON]:  # (a shut window costs no call)
-            r = quiet(self.q, now_us, p_pa, ref_pa)
-            if r:
-                return r - 1
-        return self.full(now_us, p_pa, ref_pa)
 
     def full(self, now_us, p_pa, ref_pa):
         # The full update, and the quiet window it leaves (shared/window.py).

@@ -49,7 +49,8 @@ from shared.pulse import PULSE, SETTLE, PulseTimer
 from shared.safety import OK
 from shared.supply import SCALE_ONE, scale
 from shared.valves import CHARGE, DISCHARGE
-from shared.window import BOOKS, books, ceiling, decisions, hold, quiet, shut, small_moves, until, window
+from shared.window import BOOKS, books, ceiling, decisions, hold, shut, small_moves, until, window
+from shared.windowed import Windowed
 
 RESIDUAL = const(1)
 TRACK = const(2)
@@ -136,7 +137,7 @@ def _meta_int(meta, key):
         return 0
 
 
-class InversePlus:
+class InversePlus(Windowed):
     def __init__(self, lut, safety, opts=ALL, period_us=10000, band_pa=0, open_lag_us=5000, close_lag_us=7000,
                  adapt_step=64):
         self.lut = lut
@@ -410,17 +411,10 @@ class InversePlus:
         self.rate_p = p_pa
         self.rate_at = now_us
 
-    def update(self, now_us, p_pa, ref_pa):
-        # The quiet window (shared/window.py) keeps the ticks on which nothing but the block sum
-        # and the rate moves; waited and last_now wait for the next full update (sums of positive
-        # tick differences, saturated at the end, are the same either way).
-        if self.q[W_ON]:  # (a shut window costs no call)
-            r = quiet(self.q, now_us, p_pa, ref_pa)
-            if r:
-                return r - 1
-        return self.full(now_us, p_pa, ref_pa)
-
     def full(self, now_us, p_pa, ref_pa):
+        # update() (shared/windowed.py) runs this on the ticks its quiet window does not keep;
+        # waited and last_now wait for it (sums of positive tick differences, saturated at the
+        # end, are the same either way).
         if self.q[W_ON]:
             self._take_books(now_us)
         bits = self._update(now_us, p_pa, ref_pa)

@@ -59,6 +59,12 @@ def mpy_cross_version():
     return (int(m.group(1)), int(m.group(2))) if m else None
 
 
+def arch_name(n):
+    """The mpy-cross -march name of native architecture number n (sys.implementation._mpy >> 10),
+    or None (0: no native code, or one mpy-cross cannot write)."""
+    return ARCHS[n] if 0 <= n < len(ARCHS) else None
+
+
 def local_arch():
     """The mpy-cross -march name for the native code of this machine's MicroPython unix port (the
     virtual board's), or None (no unix port, or one that runs no native code)."""
@@ -66,8 +72,7 @@ def local_arch():
     if not exe:
         return None
     r = subprocess.run([exe, "-c", "import sys; print(sys.implementation._mpy >> 10)"], capture_output=True, text=True)
-    n = int(r.stdout) if r.returncode == 0 and r.stdout.strip().isdigit() else 0
-    return ARCHS[n] if n < len(ARCHS) else None
+    return arch_name(int(r.stdout) if r.returncode == 0 and r.stdout.strip().isdigit() else 0)
 
 
 def viper_source(text):
@@ -142,8 +147,7 @@ def flash(port, board="pico", luts=(), config=None, log=print):
     words = out.split()
     ok = len(words) >= 3 and all(w.isdigit() for w in words[-3:])
     board_mpy = (int(words[-3]), int(words[-2])) if ok else None
-    arch_no = int(words[-1]) if ok else 0
-    arch = ARCHS[arch_no] if arch_no < len(ARCHS) else None
+    arch = arch_name(int(words[-1]) if ok else 0)
     cross = mpy_cross_version()
     bytecode = cross is not None and board_mpy is not None and board_mpy[0] == cross[0] and board_mpy[1] <= cross[1]
     dest = build(bytecode=bytecode, board=board, arch=arch)

@@ -1,8 +1,8 @@
 # A controller's quiet window: the ticks on which update() would drive the same valve bits and
 # change nothing but its books, as the last full update() found them.  Every controller keeps
-# one (an int32 array of the fields below), opens it at the end of a full update and calls quiet()
-# first in every update(); the board's tick (firmware/tick.py) calls quiet() itself, so on a
-# quiet tick no Python method runs.  A board compiles this module as viper code (host/flash.py);
+# one (an int32 array of the fields below) and opens it at the end of a full update; update()
+# (shared/windowed.py) calls quiet() first, and the board's tick (firmware/tick.py) calls it
+# itself, so on a quiet tick no Python method runs.  A board compiles this module as viper code (host/flash.py);
 # elsewhere it runs as it is, with the same results (the viper subset of Python, ints below
 # 2**30, ticks kept to 30 bits and compared modulo 2**30; a word that may be negative read as
 # ((w + _HALF) & _MASK) - _HALF, since a 64-bit port's ptr32 loads leave it positive).
@@ -10,8 +10,8 @@
 # The window holds while it is on, before its end (WAKE), with the reading within LO..HI and
 # the reference at REF (or, with SMALL, moved by less than JUMP: not a step, and REF follows).
 # With BOOKS it also counts the reading into a block (N readings, their SUM, the first at
-# BLOCK_AT; a block's last reading needs the full update: N must lie below NMAX-1) and renews the pressure's
-# rate (Pa/s) once RATE_US have passed since RATE_AT.  With a CEIL (inverse-plus's RESIDUAL
+# BLOCK_AT; a block's last reading needs the full update: N must lie below NMAX-1) and renews
+# the pressure's rate (Pa/s) once RATE_US have passed since RATE_AT.  With a CEIL (inverse-plus's RESIDUAL
 # during a charge) it holds only while the reading, run on at that rate for LAG ms, stays below.
 # With a PERIOD it also keeps the decisions that cannot act: one falls due at NEXT, and before
 # IDLE_UNTIL, on a reference still at THEN, it only moves NEXT on by PERIOD.

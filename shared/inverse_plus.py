@@ -12,8 +12,12 @@
 #             this look, unless it comes within a settle time of the last such step (a row of
 #             a staircase).  A charge whose pressure, run on until the valve has closed, would
 #             pass the safety ceiling less 1/32 closes there, and the look tops up from where
-#             it settles.  At rest it follows a creeping reference and tops up a leak (twice
-#             the resolution).
+#             it settles.  On a wall whose calibration settled in _CUT_SETTLE_US or more, a
+#             pulse closes once its reading, run on to the close and less what the first 0.1 s
+#             after a close gives back (learned per valve), is twice the resolution past the
+#             reference (_cut): the slow relaxation comes back less far than one pulse aimed at
+#             the settled end would overshoot, and the look tops up sooner.  At rest it follows
+#             a creeping reference and tops up a leak (twice the resolution).
 #   TRACK     reference moves below JUMP_PA per tick are not steps but a slope (a chirp does
 #             not fire every tick).  On a moving reference, every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference
@@ -49,7 +53,7 @@ from shared.pulse import PULSE, SETTLE, PulseTimer
 from shared.safety import OK
 from shared.supply import SCALE_ONE, scale
 from shared.valves import CHARGE, DISCHARGE
-from shared.window import BOOKS, books, ceiling, decisions, hold, shut, small_moves, until, window
+from shared.window import BOOKS, books, ceiling, decisions, floor, hold, shut, small_moves, until, window
 from shared.windowed import Windowed
 
 RESIDUAL = const(1)
@@ -86,7 +90,9 @@ def parse_opts(text):
     return opts
 
 # Where the numbers come from.  Measured on the rig: the settle wait (the table's, then learned
-# per pulse), the resolution at each pressure (the table's dead zone), the calibration supply.
+# per pulse), the resolution at each pressure (the table's dead zone), the calibration supply,
+# what a pulse gives back within 0.1 s of its close (learned per pulse); _CUT_SETTLE_US is
+# derived from the look's time (below).
 # Integer-range guards: _BIG_PA, _SLOPE_MAX, _DSLOPE_MAX, _LONG_US.  Chosen on the default
 # plants (paper-0.6 and paper-0.9, with the paper plan's tables) and not yet derived from a
 # calibration (issue #22): JUMP_PA, _BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA, _RATE_US, _TURN_MS,
@@ -115,6 +121,11 @@ _BAND_FINE_32 = const(48)  # ... without ECONOMY
 _TURN_MS = const(1000)  # a turn of the reference further ahead than this is not foreseen ...
 _SLOPE_MAX = const(1 << 19)  # ... nor one of a reference this steep (Pa/s; -s * 1000 stays small)
 _DSLOPE_MAX = const(1 << 18)  # the most a slope may change in one period, Pa/s
+_CUT_SETTLE_US = const(3000000)  # RESIDUAL cuts pulses short only on walls settling this slowly (_cut):
+# a look at about 1 s (the extrapolation's first estimate) beats a relaxation's way back once its
+# time constant passes 1/1.65 of that wait (the squared error of a shortfall held until the look
+# against that of an overshoot decaying); a settle wait is about four time constants, so 2.4 s,
+# and 3 s for the look's own pulse.
 _LONG_US = const(1 << 28)  # "long ago" (a time difference of ticks is only valid up to 2**29 us)
 _REST = const(0)
 _RELAX = const(1)
@@ -176,6 +187,8 @@ class InversePlus(Windowed):
             self.cal_supply_pa = 0  # no calibration supply recorded: no compensation
         self.supply_pa = 0  # the receiver sensor's reading, set by the caller
         self.settle_est_us = lut.settle_us  # learned; starts at the calibration's wait
+        self.back_in_pa = -1  # learned: what a charge gives back in its first 0.1 s (-1: not yet) ...
+        self.back_out_pa = -1  # ... and a discharge
         self.band_ref = None  # the reference whose dead band at rest is band_lo..band_hi
         self.band_lo = self.band_hi = 0
         self.seen_ref = None  # the reference the last plan at rest found
@@ -220,6 +233,10 @@ class InversePlus(Windowed):
         self.early1 = 0
         self.settled_pa = 0  # where the last pulse's relaxation ends (measured or extrapolated)
         self.settled_ok = False  # ... known, and no pulse since
+        self.cap_pa = self.ceiling_pa  # RESIDUAL closes a charge once the reading runs on past this ...
+        self.floor_pa = 0  # ... and a discharge below this (0: no such bound)
+        self.start_pa = self.close_pa = 0  # the reading a table pulse started from, and ran on to at its close
+        self.watch_back = False  # the pulse under way is a table pulse: learn what it gives back
         self.residual_due = False  # RESIDUAL has yet to look at the last pulse's outcome
         self.look_ref = 0  # the reference when RESIDUAL last looked
         self.rows = False  # the reference has made a small step since reset ...
@@ -250,6 +267,8 @@ class InversePlus(Windowed):
         self.quiet_run = self.quiet_run + 1 if not first and d <= thr else 0
         if self.phase == _RELAX:
             self.blocks += 1
+            if self.blocks == 2 and self.watch_back:
+                self._learn_back()
             k = self.blocks - _EARLY_AT
             if k >= 0 and k % _EARLY_GAP == 0:
                 if k >= 2 * _EARLY_GAP and not self.timer.state:
@@ -257,6 +276,46 @@ class InversePlus(Windowed):
                 self.early0 = self.early1
                 self.early1 = self.mean_pa
         return self.quiet_run >= _QUIET_BLOCKS
+
+    def _learn_back(self):
+        # What a table pulse's first 0.1 s after the close gave back (the second block's mean
+        # against where the reading ran on to), from a pulse that moved the pressure.
+        charge = self.pulse_valve == CHARGE
+        moved = self.close_pa - self.start_pa
+        back = self.close_pa - self.mean_pa
+        if not charge:
+            moved = -moved
+            back = -back
+        if 4 * self.lut.resolution_pa(self.close_pa, 1 if charge else -1) <= moved < _BIG_PA:
+            self._learn(charge, back if back > 0 else 0)
+
+    def _learn(self, charge, back):
+        # Up at once, down slowly: the give-back grows with the flow at the close, and a pulse
+        # cut short of its settled end costs a look's wait.
+        old = self.back_in_pa if charge else self.back_out_pa
+        new = back if back > old else old - ((old - back) >> 3)
+        if charge:
+            self.back_in_pa = new
+        else:
+            self.back_out_pa = new
+
+    def _cut(self, valve, ref_pa):
+        # Where RESIDUAL closes a table pulse (cap_pa, floor_pa): on a wall whose relaxation lasts
+        # _CUT_SETTLE_US or more, once the reading, run on to the close and less what the valve's
+        # transient gives back, is twice the resolution past the reference; the look tops up
+        # from where the slow relaxation ends, sooner than that relaxation would come back.
+        self.cap_pa = self.ceiling_pa
+        self.floor_pa = 0
+        if not self.opts & RESIDUAL or self.lut.settle_us < _CUT_SETTLE_US:
+            return
+        if valve == CHARGE:
+            if self.back_in_pa >= 0:
+                c = ref_pa + 2 * self.lut.resolution_pa(ref_pa, 1) + self.back_in_pa
+                if c < self.cap_pa:
+                    self.cap_pa = c
+        elif self.back_out_pa >= 0:
+            c = ref_pa - 2 * self.lut.resolution_pa(ref_pa, -1) - self.back_out_pa
+            self.floor_pa = c if c > 0 else 0
 
     def _extrapolate(self, x2):
         # From 1 s after the pulse, every 0.2 s: where its relaxation will end, if the last
@@ -314,6 +373,9 @@ class InversePlus(Windowed):
         self.clean = not self.timer.state and (self.settled_ok or (self.phase == _REST and self.calm))
         self.p0_pa = self.settled_pa if self.settled_ok else self.mean_pa
         self.settled_ok = False
+        self._cut(valve, p_pa + err)
+        self.start_pa = p_pa
+        self.watch_back = True
         self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
         self.pulse_valve = valve
         self.last_valve = valve
@@ -337,16 +399,17 @@ class InversePlus(Windowed):
                 return (on_us >> 3) * s >> 5
         return on_us
 
-    def _close_now(self, now_us):
+    def _close_now(self, now_us, p_pa):
         self.timer.abort()
-        self._closed(now_us)
+        self._closed(now_us, p_pa)
 
     def _at_close(self, p_pa):
         # The pressure, run on at its present rate until a valve closed now has closed.
         return p_pa + self.rate * self.close_lag_ms // 1000
 
-    def _closed(self, now_us):
+    def _closed(self, now_us, p_pa):
         # A pulse just closed: watch its relaxation from here.
+        self.close_pa = self._at_close(p_pa)
         self.phase = _RELAX
         self.waited = 0
         self.n = 0
@@ -362,7 +425,7 @@ class InversePlus(Windowed):
         # reference will be once the valve has moved.
         if self.timer.state == PULSE:
             if self._track_close(p_pa, ref_pa):
-                self._close_now(now_us)
+                self._close_now(now_us, p_pa)
             else:
                 self.timer.start(now_us, self.timer.valve, 2 * self.period_us, 0)  # on until the band says close
             return
@@ -371,6 +434,7 @@ class InversePlus(Windowed):
             if self.phase == _RELAX:
                 self._conclude(now_us, False)
             self.timer.start(now_us, CHARGE if err > 0 else DISCHARGE, 2 * self.period_us, 0)
+            self.watch_back = False  # its close is the band's: no transient to learn from
             self.clean = False  # its length is the band's, not the table's: no observation
             self.settled_ok = False
             self.last_valve = self.timer.valve
@@ -534,7 +598,9 @@ class InversePlus(Windowed):
         if ticks_diff(cap, self.wake) < 0:
             self.wake = cap
         if self.opts & RESIDUAL and bits == CHARGE:
-            ceiling(self.q, self.ceiling_pa, self.close_lag_ms)
+            ceiling(self.q, self.cap_pa, self.close_lag_ms)
+        elif self.floor_pa and bits == DISCHARGE:
+            floor(self.q, self.floor_pa, self.close_lag_ms)
 
     def _update(self, now_us, p_pa, ref_pa):
         # The full tick, in parts that each keep a frame of at most 11 words (a larger one comes
@@ -565,7 +631,7 @@ class InversePlus(Windowed):
         pulsing = self.timer.state == PULSE
         self.timer.update(now_us)
         if pulsing and self.timer.state != PULSE:
-            self._closed(now_us)
+            self._closed(now_us, p_pa)
         if p_pa > self.safety.max_pa or p_pa < self.safety.min_pa:
             self.clean = False  # a reading the limits refuse: no observation to learn from
         quiet = self._block(now_us, p_pa)
@@ -577,12 +643,18 @@ class InversePlus(Windowed):
             self.rate_at = now_us
         elif ticks_diff(now_us, self.rate_at) >= _RATE_US:
             self._rate(now_us, p_pa)
-        if (self.opts & RESIDUAL and self.timer.state == PULSE and self.timer.valve == CHARGE
-                and self._at_close(p_pa) >= self.ceiling_pa):
+        if self.opts & RESIDUAL and self.timer.state == PULSE and self._past_cut(p_pa):
             # The pulse would carry the pressure over the safety ceiling before the wall has
-            # taken the air in: close it here; the residual look tops up from where it settles.
+            # taken the air in, or past its cut (_cut): close it here; the residual look tops
+            # up from where it settles.
             self.clean = False
-            self._close_now(now_us)
+            self._close_now(now_us, p_pa)
+
+    def _past_cut(self, p_pa):
+        run = self._at_close(p_pa)
+        if self.timer.valve == CHARGE:
+            return run >= self.cap_pa
+        return self.floor_pa != 0 and run <= self.floor_pa
 
     def _is_step(self, now_us, p_pa, ref_pa):
         # Whether the reference stepped (the first tick counts as one).
@@ -629,7 +701,7 @@ class InversePlus(Windowed):
         # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
         if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or relaxing):
-            self._close_now(now_us)
+            self._close_now(now_us, p_pa)
 
     def _slope(self, ref_pa):
         # Every decision period: the reference's slope and acceleration, a turn ahead, and

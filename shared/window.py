@@ -12,7 +12,8 @@
 # With BOOKS it also counts the reading into a block (N readings, their SUM, the first at
 # BLOCK_AT; a block's last reading needs the full update: N must lie below NMAX-1) and renews
 # the pressure's rate (Pa/s) once RATE_US have passed since RATE_AT.  With a CEIL (inverse-plus's RESIDUAL
-# during a charge) it holds only while the reading, run on at that rate for LAG ms, stays below.
+# during a charge) it holds only while the reading, run on at that rate for LAG ms, stays below;
+# with a FLOOR (during a discharge), above.
 # With a PERIOD it also keeps the decisions that cannot act: one falls due at NEXT, and before
 # IDLE_UNTIL, on a reference still at THEN, it only moves NEXT on by PERIOD.
 
@@ -47,7 +48,8 @@ _PERIOD = const(19)
 _NEXT = const(20)  # ticks, 30 bits
 _IDLE_UNTIL = const(21)  # ticks, 30 bits
 _THEN = const(22)
-_SIZE = const(23)
+_FLOOR = const(23)
+_SIZE = const(24)
 BOOKS = (_ON, _REF, _N, _SUM, _BLOCK_AT, _RATE_AT, _RATE_P, _RATE, _NEXT)  # what a full update reads back
 _MASK = const(0x3FFFFFFF)
 _HALF = const(0x20000000)
@@ -84,6 +86,8 @@ def quiet(q, now_us: int, p: int, ref: int) -> int:
             rate = (p - (((s[_RATE_P] + _HALF) & _MASK) - _HALF)) * 1000 // (el // 1000)
         if s[_CEIL] != 0 and p + rate * s[_LAG] // 1000 >= s[_CEIL]:
             return 0
+        if s[_FLOOR] != 0 and p + rate * s[_LAG] // 1000 <= s[_FLOOR]:
+            return 0
         if n == 0:
             s[_BLOCK_AT] = now
         s[_N] = n + 1
@@ -118,6 +122,7 @@ def hold(q, bits: int, lo: int, hi: int):
     s[_LO] = lo
     s[_HI] = hi
     s[_CEIL] = 0
+    s[_FLOOR] = 0
 
 
 def until(q, wake_us: int, ref: int):
@@ -156,4 +161,11 @@ def ceiling(q, ceil_pa: int, lag_ms: int):
     # ... and while the reading, run on at the rate for lag_ms, stays below ceil_pa.
     s = ptr32(q)
     s[_CEIL] = ceil_pa
+    s[_LAG] = lag_ms
+
+
+def floor(q, floor_pa: int, lag_ms: int):
+    # ... or while it, run on at the rate for lag_ms, stays above floor_pa.
+    s = ptr32(q)
+    s[_FLOOR] = floor_pa
     s[_LAG] = lag_ms

@@ -12,7 +12,7 @@ from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
 from shared.valves import CHARGE, DISCHARGE
 from shared.window import shut
-from tests.core.fixtures import DE, E0, NE, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
+from tests.core.fixtures import DE, E0, NE, SETTLE_MS, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
 from shared.blob import build
 
 TICK = 1000
@@ -225,6 +225,44 @@ def test_residual_closes_a_charge_short_of_the_ceiling_and_tops_up_from_there():
     assert abs(plant.settled() - 29000) < ctl.lut.resolution_pa(29000, 1)
     _, _, peak, vented = step_to_29_kpa(ALL & ~TRACK & ~RESIDUAL)
     assert peak > 30000 and vented > 0  # without it, the safety layer has to vent
+
+
+def test_residual_cuts_pulses_short_on_a_slowly_settling_wall_and_tops_up():
+    # Half of what a pulse adds comes back over 1.5 s.  With a table that settles in 4 s (past
+    # _CUT_SETTLE_US), RESIDUAL closes a charge or a discharge once the reading, less what the
+    # first 0.1 s after a close gave back, is twice the resolution past the reference, and tops
+    # up from where the slow part ends: the reference is followed more closely than by the one
+    # pulse aimed at the settled end.  With a table that settles in 1.5 s, nothing is cut.
+    def steps(settle_ms):
+        ctl = plus(RESIDUAL, synthetic_blob(settle_ms))
+        plant = RelaxingPlant(10000, 100, 1500)
+        seen = array.array("i", [0, 0, 0, 0])  # squared error / 1e4 in steps 2 and 3, peak, trough
+
+        def loop():  # allocating nothing
+            now = 0
+            for k in range(24000):
+                ref = 10000 if k < 10 else 20000 if k < 8000 else 30000 if k < 16000 else 15000
+                out = ctl.update(now, plant.p, ref)
+                plant.step(out)
+                if k >= 8000:
+                    e = (plant.p - ref) // 100
+                    seen[0 if k < 16000 else 1] += e * e
+                if 8000 <= k < 16000 and plant.p > seen[2]:
+                    seen[2] = plant.p
+                if k >= 16000 and (plant.p < seen[3] or seen[3] == 0):
+                    seen[3] = plant.p
+                now = ticks_add(now, TICK)
+
+        locked(loop)
+        return ctl, plant, seen
+
+    ctl, plant, cut = steps(4000)
+    assert ctl.back_in_pa > 0 and ctl.back_out_pa > 0  # learnt (the first charge and discharge are not cut)
+    whole, _, one = steps(SETTLE_MS)
+    assert whole.cap_pa == whole.ceiling_pa and whole.floor_pa == 0 and whole.back_in_pa > 0
+    assert cut[2] < one[2] - 1000 and cut[3] > one[3] + 2000  # less far past the reference ...
+    assert cut[0] < one[0] * 3 // 4 and cut[1] < one[1] // 2  # ... and closer to it on the whole
+    assert abs(plant.settled() - 15000) < 2 * ctl.lut.resolution_pa(15000, -1)
 
 
 def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():
@@ -556,11 +594,11 @@ def test_plus_opts_by_name_and_their_errors():
             assert False, bad
 
 
-def short_path_run(name, opts, force_full):
+def short_path_run(name, opts, force_full, settle_ms=SETTLE_MS):
     # A relaxing plant with sensor noise; steps, a creep, a ramp, a sine and a reading over the
     # ceiling.  Returns the outputs and how many ticks ran the full update.
     cfg = config({"plus_opts": opts, "max_pa": 45000, "band_infl_pa": 2000, "band_defl_pa": 1000})
-    lut = Lut(bytearray(synthetic_blob()))
+    lut = Lut(bytearray(synthetic_blob(settle_ms)))
     ctl = make(name, cfg, lut)
     full = [0]
     inner = ctl.full
@@ -599,10 +637,12 @@ def test_the_quiet_window_changes_no_output():
     # update() skips the full update on the ticks of its quiet window (shared/window.py), where
     # it would only keep books; with the window shut on every tick, every controller gives the
     # same output on every tick, and learns the same.
-    for name, opts in (("off", 0), ("hysteresis", 0), ("inverse", 0), ("inverse-plus", ALL),
-                       ("inverse-plus", RESIDUAL | ADAPT), ("inverse-plus", 0)):
-        outs, full, learnt = short_path_run(name, opts, False)
-        want, all_full, want_learnt = short_path_run(name, opts, True)
+    # A table that settles in 4 s has RESIDUAL cut its pulses short (the window's CEIL and FLOOR).
+    for name, opts, settle_ms in (("off", 0, SETTLE_MS), ("hysteresis", 0, SETTLE_MS), ("inverse", 0, SETTLE_MS),
+                                  ("inverse-plus", ALL, SETTLE_MS), ("inverse-plus", RESIDUAL | ADAPT, SETTLE_MS),
+                                  ("inverse-plus", RESIDUAL | ADAPT, 4000), ("inverse-plus", 0, SETTLE_MS)):
+        outs, full, learnt = short_path_run(name, opts, False, settle_ms)
+        want, all_full, want_learnt = short_path_run(name, opts, True, settle_ms)
         assert all_full == len(want)
-        assert outs == want and learnt == want_learnt, (name, opts)
-        assert full < len(want) // 2, (name, opts, full)  # most ticks were quiet
+        assert outs == want and learnt == want_learnt, (name, opts, settle_ms)
+        assert full < len(want) // 2, (name, opts, settle_ms, full)  # most ticks were quiet

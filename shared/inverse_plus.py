@@ -434,7 +434,9 @@ class InversePlus(Windowed):
             if self.phase == _RELAX:
                 self._conclude(now_us, False)
             self.timer.start(now_us, CHARGE if err > 0 else DISCHARGE, 2 * self.period_us, 0)
-            self.watch_back = False  # its close is the band's: no transient to learn from
+            self.watch_back = False  # its close is the band's: no transient to learn from, no cut
+            self.cap_pa = self.ceiling_pa
+            self.floor_pa = 0
             self.clean = False  # its length is the band's, not the table's: no observation
             self.settled_ok = False
             self.last_valve = self.timer.valve

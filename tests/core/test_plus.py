@@ -265,6 +265,24 @@ def test_residual_cuts_pulses_short_on_a_slowly_settling_wall_and_tops_up():
     assert abs(plant.settled() - 15000) < 2 * ctl.lut.resolution_pa(15000, -1)
 
 
+def test_tracks_pulses_are_not_cut_where_a_table_pulse_was():
+    # TRACK's pulses close where its band says: a cut bound left by the last table pulse would
+    # close them at once.
+    ctl = plus(ALL & ~ECONOMY, synthetic_blob(4000))
+    plant = RelaxingPlant(10000, 100, 1500)
+    tracked = 0
+    now = 0
+    for k in range(14000):
+        ref = 10000 if k < 10 else 20000 if k < 4000 else 30000 if k < 10000 else 30000 - (k - 10000) * 2
+        out = ctl.update(now, plant.p, ref)
+        plant.step(out)
+        if ctl.tracking and ctl.timer.state:
+            tracked += 1
+            assert ctl.cap_pa == ctl.ceiling_pa and ctl.floor_pa == 0, k
+        now = ticks_add(now, TICK)
+    assert ctl.back_in_pa > 0 and tracked > 20
+
+
 def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():
     # A reference too slow to be a step or a ramp is still followed; a pressure that leaks
     # away under a constant reference is topped up once the error is twice the resolution.

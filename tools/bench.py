@@ -11,6 +11,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -157,7 +158,6 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
     pulses (up to the paper's valve maximum, half of them drawn over each plan's first table's
     range).  The fast plan's ladder reaches past the paper's valve maximum, so its own-range
     figure (the goal at 0.9 mm) is given too."""
-    import tempfile
     from concurrent.futures import ThreadPoolExecutor
 
     from host import holdout as ho
@@ -216,6 +216,67 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
                     "table's median / p95: " + ", ".join(own) + ".", ""]
 
 
+def zoo_plans_section(holdout=200):
+    """The fast plan on every zoo plant: its held-out accuracy, and its rig time against the paper plan's."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from host import samples
+    from sim import zoo
+
+    plants = zoo.plant_list(ZOO_PLANTS)
+    jobs = [(p, plan) for p in plants for plan in ("fast", "paper")]
+
+    def one(job):
+        p, plan = job
+        n = holdout if plan == "fast" else 0
+        with tempfile.TemporaryDirectory(prefix="pneu-bench-") as tmp:
+            r = _calibrate_json(["--plant", p, "--plan", plan, "--holdout", str(n), "--seed", "7",
+                                 "--out", str(Path(tmp) / "lut.bin")])
+            meta, got = samples.read(r["raw"])
+        # the rig time spent within the paper plan's range (its valve maximum)
+        t_max = int(meta["t_max_us"])
+        r["in_range_s"] = sum(x.rig_ms for x in got if x.on_us <= t_max) / 1000.0
+        print(f"[zoo plans] {p} {plan}: {r['rig_time_s'] / 60:.1f} min of rig time", flush=True)
+        return r
+
+    with ThreadPoolExecutor(2) as pool:
+        res = dict(zip(jobs, pool.map(one, jobs)))
+    lines = ["## The fast plan across the zoo (host/calibrate.py --sim --plant P)", "",
+             f"Command: `python host/calibrate.py --sim --plant P --plan fast --holdout {holdout} --seed 7 --json`, "
+             "and `--plan paper` for its rig time, on every plant of the zoo section. Held-out: "
+             f"{holdout} random pulses over the fast table's own range, a quarter of them whole-ms pulses "
+             "shorter than 20 ms (host/holdout.py). Goals: median <= 0.3 kPa, p95 <= 1 kPa, >= 10x less rig "
+             "time than the paper plan. The fast plan's ladder reaches past the paper's valve maximum "
+             "where the plant needs longer pulses to cover the range (host/plans.py); the paper plan has no "
+             "such pulses, so the rig time the fast plan spent on pulses up to that maximum is given too, "
+             "with its ratio (on the paper's range).", "",
+             "| plant | settle wait | fast: experiments, rig time | ... on the paper's range | paper: rig time | "
+             "ratio paper/fast | ... on the paper's range | held-out median | held-out p95 |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    ratios, own, meds, p95s = [], [], [], []
+    for p in plants:
+        f, pp = res[(p, "fast")], res[(p, "paper")]
+        ratios.append((pp["rig_time_s"] / f["rig_time_s"], p))
+        own.append((pp["rig_time_s"] / f["in_range_s"], p))
+        h = f["holdout"]
+        meds.append((h["median_kpa"], p))
+        p95s.append((h["p95_kpa"], p))
+        lines.append(f"| {p} | {f['settle_ms'] / 1000:.2f} s | {f['experiments']}, {f['rig_time_s'] / 60:.1f} min | "
+                     f"{f['in_range_s'] / 60:.1f} min | {pp['rig_time_s'] / 60:.1f} min | {ratios[-1][0]:.1f}x | "
+                     f"{own[-1][0]:.1f}x | {h['median_kpa']:.3f} kPa | {h['p95_kpa']:.3f} kPa |")
+
+    def under(rows, goal):
+        return [p for v, p in rows if v < goal]
+
+    lines += ["", f"Over the {len(plants)} plants: held-out median worst {max(meds)[0]:.3f} kPa ({max(meds)[1]}), "
+              f"p95 worst {max(p95s)[0]:.3f} kPa ({max(p95s)[1]}); rig time ratio median "
+              f"{statistics.median(v for v, _ in ratios):.1f}x, least {min(ratios)[0]:.1f}x ({min(ratios)[1]}), "
+              f"under 10x on {len(under(ratios, 10))} ({', '.join(under(ratios, 10)) or 'none'}); on the paper's "
+              f"range least {min(own)[0]:.1f}x ({min(own)[1]}), under 10x on {len(under(own, 10))} "
+              f"({', '.join(under(own, 10)) or 'none'}).", ""]
+    return lines
+
+
 def firmware_section():
     exe = find("micropython")
     if not exe:
@@ -256,7 +317,6 @@ def vboard_section():
     """Board time per wall second on the virtual board: a fast-plan calibration over its pty, and
     a closed loop (grasp cycles through the host API); the board's own log gives both times."""
     import re
-    import tempfile
 
     def run(cmds):
         proc = subprocess.Popen([sys.executable, "-m", "sim.board", "--pty", "--orifice", "0.9"], cwd=ROOT,
@@ -344,6 +404,7 @@ def main():
     print("\n".join(lines[-20:]), flush=True)
     if not args.quick:
         lines += plans_section()
+        lines += zoo_plans_section()
         lines += zoo_section()
     lines += plus_section()
     Path(args.out).write_text("\n".join(lines) + "\n")

@@ -408,8 +408,11 @@ class InversePlus(Windowed):
         return p_pa + self.rate * self.close_lag_ms // 1000
 
     def _closed(self, now_us, p_pa):
-        # A pulse just closed: watch its relaxation from here.
+        # A pulse just closed: watch its relaxation from here.  Its cut ends with it (a TRACK
+        # pulse that follows closes where its band says).
         self.close_pa = self._at_close(p_pa)
+        self.cap_pa = self.ceiling_pa
+        self.floor_pa = 0
         self.phase = _RELAX
         self.waited = 0
         self.n = 0
@@ -434,9 +437,7 @@ class InversePlus(Windowed):
             if self.phase == _RELAX:
                 self._conclude(now_us, False)
             self.timer.start(now_us, CHARGE if err > 0 else DISCHARGE, 2 * self.period_us, 0)
-            self.watch_back = False  # its close is the band's: no transient to learn from, no cut
-            self.cap_pa = self.ceiling_pa
-            self.floor_pa = 0
+            self.watch_back = False  # its close is the band's: no transient to learn from
             self.clean = False  # its length is the band's, not the table's: no observation
             self.settled_ok = False
             self.last_valve = self.timer.valve

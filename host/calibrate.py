@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from host import holdout  # noqa: E402
 from host.invert import InversionError, build_blob  # noqa: E402
-from host.plans import FAST_BUDGET, make_plan, t_max_for  # noqa: E402
+from host.plans import FAST_BUDGET, RIG_TIME_RATIO, make_plan, t_max_for  # noqa: E402
 from host.samples import SampleLog, SamplesError  # noqa: E402
 from shared.lut import Lut  # noqa: E402
 from sim.plugin import PlantSpecError, add_plant_options, die  # noqa: E402
@@ -89,7 +89,8 @@ def parse_args(argv):
     ap.add_argument("--out", default="lut.bin", help="LUT blob to write (default lut.bin)")
     ap.add_argument("--raw", help="raw samples CSV (default: next to --out, .csv)")
     ap.add_argument("--resume", action="store_true", help="continue the sweep recorded in --raw")
-    ap.add_argument("--budget", type=int, help=f"at most this many experiments (fast plan; default {FAST_BUDGET})")
+    ap.add_argument("--budget", type=int, help=f"at most this many experiments (fast plan; default: {FAST_BUDGET}, or "
+                    f"1/{RIG_TIME_RATIO:g} of the paper plan's rig time estimated on the rig, whichever comes first)")
     ap.add_argument("--timeout", type=float, default=90.0, help="seconds to wait for one experiment (--port)")
     ap.add_argument("--install", action="store_true", help="upload the new table to the board (--port only)")
     ap.add_argument("--t-max", type=float, help="valve maximum on-time, s (default: the paper's for the orifice)")

@@ -18,7 +18,14 @@ moves fast with the start pressure, more than with the on-time.  Cells are fille
 fine: the ladder's geometric rungs at the paper's pressures, then its refinements there, then
 the pressures between, so a budget that runs out leaves gaps between measured cells, not whole
 regions unmeasured (when this order came in, at 250 experiments, 0.9 mm: held-out p95 0.74 kPa,
-against 4.3 filling all of a pressure's rungs first).
+against 4.3 filling all of a pressure's rungs first).  It stops at its budget of experiments, or
+once it has spent a tenth of the rig time the paper's grid would take on this rig, estimated as
+it goes from its own samples (``PaperPlan.rig_time_estimate_s``) over the on-times the valves
+need: where settle waits are short, or the paper's experiments cheap, 500 chained experiments
+are more than a tenth.  For that estimate each valve, once in 50 experiments, repeats its last
+pulse from where it started, seeking back there as the paper plan's next experiment would: the
+seeks' waits (a seek tries again where the wall gives back past its tolerance) are measured, not
+modelled (without them the estimate was 0.54 of the paper plan run on slow-wall-0.6).
 
 Below the paper's 20 ms the fast plan measures the valve as it is: it first finds, for each valve,
 the shortest whole-millisecond pulse that changes the settled pressure at all (bisection on the
@@ -31,7 +38,7 @@ true smallest change, not the 20 ms pulse's.
 import math
 from dataclasses import dataclass
 
-from shared.experiment import CLIPPED
+from shared.experiment import CLIPPED, SEEK_TOL_PA
 from shared.valves import CHARGE, DISCHARGE
 
 PAPER_PRESSURES_PA = (0, 2500, 5000, 10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000, 55000)
@@ -51,6 +58,12 @@ CAP_US = 6000000  # the firmware's default maximum on-time
 # p95 0.048 / 0.33 kPa and 0.063 / 0.33 kPa with a quarter of the pulses short; 500 for a margin
 # (BENCHMARKS.md has the medians over seeds).
 FAST_BUDGET = 500
+# The fast plan also stops at this fraction of the paper plan's rig time, estimated on the rig as
+# it goes (PaperPlan.rig_time_estimate_s): #4's goal of 10x less, and 15 % for the estimate's
+# error (against the paper plan run on 8 plants, 0.91 .. 1.15; BENCHMARKS.md has all the zoo).
+RIG_TIME_RATIO = 11.5
+ESTIMATE_EVERY = 25  # samples between estimates (one takes ~0.1 s)
+SEEK_EVERY = 50  # each valve seeks back once in this many experiments: the paper plan's seeks measured
 SHORT_MOVE_PA = 100  # a settled change this large is the valve's (the sensor's noise is ~20 Pa rms)
 SHORT_STEP_US = 1000  # short on-times are whole ms: what a loop on a 1 ms tick realizes
 SHORT_RUNGS_MS = (0, 1, 2, 4)  # past the shortest pulse that moves the pressure
@@ -91,12 +104,61 @@ class PaperPlan:
     def remaining(self, samples):
         return len(self.requests) - len(samples)
 
+    def rig_time_estimate_s(self, samples):
+        """The rig time this grid would take on the rig that recorded ``samples`` (of any plan),
+        or None before each valve has a sample.  Each experiment costs its pulse and the settle
+        of the nearest sample (nearest on-time, then start pressure).  Unless that sample's change
+        is within the seek's tolerance, it also costs the seek back to its start, which the next
+        experiment needs: the other valve's shortest sampled pulse from about there that moves
+        back as far, and the waits around it (its settle, each further try's, and the window
+        before firing), as the seeks among the samples took them, on the mean (the estimate is
+        of a sum).  Before a valve has seeked, its pulse's settle and a window no longer than the
+        shortest settle measured: low where a wall gives back past the seek's tolerance and the
+        seek tries again (0.54 of the paper plan run on slow-wall-0.6)."""
+        own = {v: _own(samples, v) for v in (CHARGE, DISCHARGE)}
+        if not own[CHARGE] or not own[DISCHARGE]:
+            return None
+
+        def seek_pulse(valve, start_pa, d_pa):
+            near = [o for o in own[valve] if abs(o.p_before_pa - start_pa) <= 5000] or own[valve]
+            back = [o for o in near if abs(o.dp_pa) >= d_pa]
+            return min(back, key=lambda o: o.on_us) if back else max(near, key=lambda o: abs(o.dp_pa))
+
+        window_ms = min(s.settle_ms for s in samples)
+        waits = {CHARGE: [], DISCHARGE: []}  # the seeking valve -> what its seeks waited
+        for prev, s in zip(samples, samples[1:]):
+            d = 0 if s.target_pa is None else s.target_pa - prev.p_after_pa
+            if abs(d) > SEEK_TOL_PA:
+                valve = CHARGE if d > 0 else DISCHARGE
+                waits[valve].append(s.rig_ms - s.on_us / 1000 - s.settle_ms
+                                    - seek_pulse(valve, prev.p_after_pa, abs(d)).on_us / 1000)
+        by_t = {v: {} for v in own}
+        for v, got in own.items():
+            for s in got:
+                by_t[v].setdefault(s.on_us, []).append(s)
+        total_ms = 0
+        for r in self.requests:
+            t = min(by_t[r.valve], key=lambda t: abs(math.log(t / r.on_us)))
+            s = min(by_t[r.valve][t], key=lambda s: abs(s.p_before_pa - r.target_pa))
+            total_ms += r.on_us / 1000 + s.settle_ms
+            if abs(s.dp_pa) <= SEEK_TOL_PA:
+                total_ms += window_ms
+                continue
+            valve = DISCHARGE if r.valve == CHARGE else CHARGE
+            o = seek_pulse(valve, r.target_pa + s.dp_pa, abs(s.dp_pa))
+            w = waits[valve]
+            total_ms += o.on_us / 1000 + (sum(w) / len(w) if w else o.settle_ms + window_ms)
+        return total_ms / 1000
+
 
 class FastPlan:
     name = "fast"
 
     def __init__(self, t_max_us, t_min_us=T_MIN_US, rungs=7, max_rungs=12, gap_pa=2500, top_pa=60000,
-                 budget=FAST_BUDGET, cap_us=CAP_US):
+                 budget=FAST_BUDGET, cap_us=CAP_US, time_ratio=RIG_TIME_RATIO):
+        self.t_max_us = t_max_us
+        self.time_ratio = time_ratio  # stop at 1 / time_ratio of the paper plan's rig time (None: never)
+        self._paper_s = None  # ((samples it came from), the paper plan's estimated rig time)
         ratio = (t_max_us / t_min_us) ** (1.0 / (rungs - 1))
         self.base = [int(round(t_min_us * ratio**k)) for k in range(rungs)]
         self.max_rungs = max_rungs
@@ -257,6 +319,12 @@ class FastPlan:
         # refinements there, and the pressures between: a budget that runs out then leaves
         # gaps between measured cells, not whole regions unmeasured.
         reaches = {v: self._reach(samples, _own(samples, v), v) for v in (CHARGE, DISCHARGE)}
+        if self._out_of_time(samples, max(r[-1] for r in reaches.values())):
+            return None
+        if self.time_ratio is not None and self._seek_due(samples):
+            # The last pulse again, from where it started, as the paper plan's next experiment
+            # would: the seek it takes is what the rig-time estimate needs.
+            return Request(samples[-1].valve, samples[-1].on_us, samples[-1].p_before_pa)
         longest = {(v, reaches[v][-1], self._bin(_edge(v))) for v in (CHARGE, DISCHARGE)}
         if not any(c in longest for c in cells):
             # Then the shortest pulse that moves each valve, found from wherever the chain is (a
@@ -293,6 +361,36 @@ class FastPlan:
 
         return Request(valve, min(options, key=lambda t: (miss(t), t)))
 
+    def _seek_due(self, samples):
+        """True when the seek back from the last pulse is one its valve is owed: each valve seeks
+        once in every SEEK_EVERY experiments."""
+        if not samples or samples[-1].target_pa is not None or samples[-1].status & CLIPPED:
+            return False
+        last = samples[-1]
+        if abs(last.dp_pa) <= SEEK_TOL_PA:
+            return False
+        back = -1 if last.dp_pa > 0 else 1
+        seeks = sum(1 for prev, s in zip(samples, samples[1:])
+                    if s.target_pa is not None and (s.target_pa - prev.p_after_pa) * back > SEEK_TOL_PA)
+        return seeks < len(samples) // SEEK_EVERY
+
+    def _out_of_time(self, samples, reach_us):
+        """True once the rig time spent is 1 / time_ratio of what the paper's grid would take on
+        this rig, over the on-times the valves need (the ladder's reach, where that is past the
+        nominal maximum: the paper's grid over less would not cover the range)."""
+        if self.time_ratio is None:
+            return False
+        # Estimated from the samples up to the last multiple of ESTIMATE_EVERY (a pure function
+        # of the samples still, as a resumed sweep needs), and kept: it moves slowly.
+        k = len(samples) - len(samples) % ESTIMATE_EVERY
+        if not k:
+            return False
+        key = (k, reach_us, samples[k - 1])
+        if self._paper_s is None or self._paper_s[0] != key:
+            self._paper_s = key, PaperPlan(max(self.t_max_us, reach_us)).rig_time_estimate_s(samples[:k])
+        paper = self._paper_s[1]
+        return paper is not None and sum(s.rig_ms for s in samples) / 1000 * self.time_ratio >= paper
+
     def remaining(self, samples):
         return min(len(self._open_cells(samples)), self.budget - len(samples))
 
@@ -316,6 +414,6 @@ def _nearest_dp(samples, on_us, p_pa, within_pa=10000):
 def make_plan(name, t_max_us, budget=None):
     if name == "paper":
         return PaperPlan(t_max_us)
-    if name == "fast":
-        return FastPlan(t_max_us, budget=budget) if budget else FastPlan(t_max_us)
+    if name == "fast":  # a budget given is the user's: it replaces both default limits
+        return FastPlan(t_max_us, budget=budget, time_ratio=None) if budget else FastPlan(t_max_us)
     raise ValueError(f"unknown plan {name!r} (choose paper or fast)")

@@ -15,6 +15,7 @@ from shared.valves import CHARGE, CLOSED, DISCHARGE
 
 WINDOW = const(50)
 _HALF = const(25)
+SEEK_TOL_PA = const(1000)  # a seek ends this close to its target
 
 IDLE = const(0)
 SEEK = const(1)
@@ -32,7 +33,7 @@ SEEK_MISS = const(4)  # the seek ran out of attempts outside its tolerance
 
 class Experiment:
     def __init__(self, sample_us=10000, slope_pa_per_s=100, min_wait_us=500000, max_wait_us=8000000,
-                 max_pa=102000, seek_tol_pa=1000, seek_tries=6):
+                 max_pa=102000, seek_tol_pa=SEEK_TOL_PA, seek_tries=6):
         self.sample_us = sample_us
         # Settled: |mean(newer half) - mean(older half)| <= slope x half-window duration.
         self.thr_sum = slope_pa_per_s * _HALF * sample_us // 1000000 * _HALF

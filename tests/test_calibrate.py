@@ -9,6 +9,7 @@ import time
 import pytest
 
 from host.invert import E_AXIS, P_AXIS
+from host.plans import PaperPlan, t_max_for
 from host.rig import SimRig
 from host.samples import read
 from shared.blob import parse
@@ -50,6 +51,18 @@ def test_the_fast_table_reaches_across_the_range(fast_0_9):
     for valve, p0, err in ((CHARGE, 5000, 45000), (DISCHARGE, 50000, -45000)):
         s = rig.experiment(valve, lut.on_time_us(p0, err), p0)
         assert abs(s.p_before_pa - p0) <= 500 and abs(s.p_after_pa - (p0 + err)) <= 2000, (valve, s)
+
+
+def test_the_paper_plans_rig_time_estimated_from_a_fast_sweep_is_within_its_stated_error(fast_0_9):
+    # The fast plan stops at a share of this estimate (host/plans.py): the paper's grid at three
+    # of its pressures, run on the same rig, takes about what the fast sweep's samples foretell.
+    d, _ = fast_0_9
+    _, samples = read(d / "lut.csv")
+    plan = PaperPlan(t_max_for(0.9))
+    plan.requests = [r for r in plan.requests if r.target_pa in (0, 25000, 55000)]
+    rig = SimRig(0.9)
+    took = sum(rig.experiment(r.valve, r.on_us, r.target_pa).rig_ms for r in plan.requests) / 1000
+    assert 0.85 <= plan.rig_time_estimate_s(samples) / took <= 1.15, (plan.rig_time_estimate_s(samples), took)
 
 
 def test_raw_samples_kept_with_metadata(fast_0_9):

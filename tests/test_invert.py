@@ -5,7 +5,8 @@ import math
 import numpy as np
 
 from host.invert import SECANT_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
-from host.plans import PAPER_PRESSURES_PA, SHORT_MOVE_PA, FastPlan
+from host.plans import (ESTIMATE_EVERY, PAPER_PRESSURES_PA, RIG_TIME_RATIO, SEEK_EVERY, SHORT_MOVE_PA, FastPlan,
+                        PaperPlan)
 from host.rig import Sample
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -76,15 +77,47 @@ class ToyRig:
         self.p = 0.0
 
     def experiment(self, valve, on_us, target_pa=None):
+        if target_pa is not None:  # a seek lands on its target
+            self.p = float(target_pa)
         f = 1.0 - math.exp(-on_us / 3000000.0)
         end = self.p + (100000.0 - self.p) * f if valve == CHARGE else self.p * (1.0 - f)
         s = sample(valve, on_us, self.p, end - self.p)
+        s.target_pa = target_pa
         self.p = float(s.p_after_pa)
         return s
 
 
+class TimedToyRig(ToyRig):
+    """The toy, with the rig time an experiment takes: its pulse and its settle, and a seek's 2 s."""
+
+    def experiment(self, valve, on_us, target_pa=None):
+        s = super().experiment(valve, on_us, target_pa)
+        s.rig_ms = on_us // 1000 + s.settle_ms + (2000 if target_pa is not None else 0)
+        return s
+
+
+def test_a_fast_plan_stops_at_its_share_of_the_paper_plans_rig_time_estimated_as_it_goes():
+    plan, rig, samples = FastPlan(900000, budget=5000), TimedToyRig(), []
+    while (req := plan.next_request(samples)) is not None:
+        samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
+    assert len(samples) < 5000 and plan._open_cells(samples)  # time ran out, not the count
+    k = len(samples) - len(samples) % ESTIMATE_EVERY
+    reach = max(plan._reach(samples, [s for s in samples if s.valve == v], v)[-1] for v in (CHARGE, DISCHARGE))
+    paper = PaperPlan(max(900000, reach)).rig_time_estimate_s(samples[:k])
+    spent = [sum(s.rig_ms for s in samples[:n]) / 1000 for n in (len(samples) - 1, len(samples))]
+    assert spent[0] * RIG_TIME_RATIO < paper <= spent[1] * RIG_TIME_RATIO, (spent, paper)
+    # The estimate counts each paper experiment's pulse, settle, and seek back as the plan's own
+    # seeks took them: each valve seeked back once every SEEK_EVERY experiments.
+    assert paper > 1326 * (0.02 + 0.5 + 2)
+    for valve in (CHARGE, DISCHARGE):
+        seeks = [s for prev, s in zip(samples, samples[1:]) if s.target_pa is not None and s.valve == valve]
+        assert all(s.target_pa == prev.p_before_pa and s.on_us == prev.on_us
+                   for prev, s in zip(samples, samples[1:]) if s in seeks)
+        assert len(samples) // SEEK_EVERY - 1 <= len(seeks) <= len(samples) // SEEK_EVERY, (valve, len(seeks))
+
+
 def test_a_fast_plan_cut_short_leaves_only_cells_between_the_paper_pressures():
-    plan, rig, samples = FastPlan(900000, budget=650), ToyRig(), []
+    plan, rig, samples = FastPlan(900000, budget=650, time_ratio=None), ToyRig(), []
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us))
     left = plan._open_cells(samples)
@@ -95,7 +128,7 @@ def test_a_fast_plan_cut_short_leaves_only_cells_between_the_paper_pressures():
 def test_a_fast_plan_cut_shorter_has_measured_the_coarse_rungs_at_the_paper_pressures_first():
     # Coarse to fine: the geometric rungs (and any extension) at the paper's pressures come
     # before the refinements there, so a small budget still spans the whole table.
-    plan, rig, samples = FastPlan(900000, budget=350), ToyRig(), []
+    plan, rig, samples = FastPlan(900000, budget=350, time_ratio=None), ToyRig(), []
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us))
     coarse = {v: plan._reach(samples, [s for s in samples if s.valve == v], v) for v in (CHARGE, DISCHARGE)}
@@ -121,7 +154,7 @@ def test_a_sparse_rung_leaves_the_rows_between_its_samples_to_its_neighbours():
 def test_a_fast_plan_measures_its_longest_rung_from_its_edge_first():
     # That sample decides whether the ladder must reach further; a full vent takes seconds.
     # Each rung the reach adds is measured from its edge's cell within a few experiments.
-    plan, rig, samples = FastPlan(900000, budget=300), ToyRig(), []
+    plan, rig, samples = FastPlan(900000, budget=300, time_ratio=None), ToyRig(), []
     since, waits = {}, []  # valve -> (its longest rung, when it became the longest, measured)
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us))

@@ -20,6 +20,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
+from host.plans import FAST_BUDGET, RIG_TIME_RATIO  # noqa: E402
 from host.toolchain import find  # noqa: E402
 from sim.plant import Plant  # noqa: E402
 
@@ -221,59 +222,73 @@ def zoo_plans_section(holdout=200):
     from concurrent.futures import ThreadPoolExecutor
 
     from host import samples
+    from host.plans import PaperPlan
     from sim import zoo
 
     plants = zoo.plant_list(ZOO_PLANTS)
-    jobs = [(p, plan) for p in plants for plan in ("fast", "paper")]
 
-    def one(job):
-        p, plan = job
-        n = holdout if plan == "fast" else 0
+    def one(p):
         with tempfile.TemporaryDirectory(prefix="pneu-bench-") as tmp:
-            r = _calibrate_json(["--plant", p, "--plan", plan, "--holdout", str(n), "--seed", "7",
-                                 "--out", str(Path(tmp) / "lut.bin")])
-            meta, got = samples.read(r["raw"])
-        # the rig time spent within the paper plan's range (its valve maximum)
-        t_max = int(meta["t_max_us"])
-        r["in_range_s"] = sum(x.rig_ms for x in got if x.on_us <= t_max) / 1000.0
-        print(f"[zoo plans] {p} {plan}: {r['rig_time_s'] / 60:.1f} min of rig time", flush=True)
-        return r
+            def cal(plan, *extra):
+                n = holdout if plan == "fast" else 0
+                r = _calibrate_json(["--plant", p, "--plan", plan, "--holdout", str(n), "--seed", "7",
+                                     "--out", str(Path(tmp) / f"{plan}{len(extra)}.bin"), *extra])
+                print(f"[zoo plans] {p} {plan} {' '.join(extra)}: {r['rig_time_s'] / 60:.1f} min of rig time",
+                      flush=True)
+                return r, samples.read(r["raw"])
+
+            fast, (meta, got) = cal("fast")
+            t_max = int(meta["t_max_us"])
+            reach = max(s.on_us for s in got)
+            paper = cal("paper")[0]
+            # Where the fast ladder reached past the nominal maximum, the paper's grid over the same
+            # on-times: the grid a paper user needs to cover the range on this plant.
+            same = cal("paper", "--t-max", f"{reach / 1e6:g}")[0] if reach > t_max else paper
+            fast["estimate_s"] = PaperPlan(max(t_max, reach)).rig_time_estimate_s(got)
+            return fast, paper, same, t_max, reach
 
     with ThreadPoolExecutor(2) as pool:
-        res = dict(zip(jobs, pool.map(one, jobs)))
+        res = dict(zip(plants, pool.map(one, plants)))
     lines = ["## The fast plan across the zoo (host/calibrate.py --sim --plant P)", "",
              f"Command: `python host/calibrate.py --sim --plant P --plan fast --holdout {holdout} --seed 7 --json`, "
              "and `--plan paper` for its rig time, on every plant of the zoo section. Held-out: "
              f"{holdout} random pulses over the fast table's own range, a quarter of them whole-ms pulses "
              "shorter than 20 ms (host/holdout.py). Goals: median <= 0.3 kPa, p95 <= 1 kPa, >= 10x less rig "
-             "time than the paper plan. The fast plan's ladder reaches past the paper's valve maximum "
-             "where the plant needs longer pulses to cover the range (host/plans.py); the paper plan has no "
-             "such pulses, so the rig time the fast plan spent on pulses up to that maximum is given too, "
-             "with its ratio (on the paper's range).", "",
-             "| plant | settle wait | fast: experiments, rig time | ... on the paper's range | paper: rig time | "
-             "ratio paper/fast | ... on the paper's range | held-out median | held-out p95 |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    ratios, own, meds, p95s = [], [], [], []
+             f"time than the paper plan. The fast plan stops at {FAST_BUDGET} experiments, or at 1/{RIG_TIME_RATIO:g} of the rig time "
+             "it estimates the paper's grid would take on the plant (host/plans.py). Its ladder reaches past the "
+             "paper's nominal valve maximum for the orifice where the plant needs longer pulses to cover the "
+             "range; there the paper's grid is also run up to the fast ladder's longest pulse "
+             "(`--t-max`), the grid a paper user needs on that plant, and the goal is judged against it.", "",
+             "| plant | settle wait | fast: experiments, rig time | paper, nominal maximum: rig time, ratio | "
+             "paper, the fast plan's on-times: maximum, rig time, ratio | paper time estimated / run | "
+             "held-out median | held-out p95 |",
+             "|---|---|---|---|---|---|---|---|"]
+    nominal, same_r, errs, meds, p95s = [], [], [], [], []
     for p in plants:
-        f, pp = res[(p, "fast")], res[(p, "paper")]
-        ratios.append((pp["rig_time_s"] / f["rig_time_s"], p))
-        own.append((pp["rig_time_s"] / f["in_range_s"], p))
+        f, pp, same, t_max, reach = res[p]
+        nominal.append((pp["rig_time_s"] / f["rig_time_s"], p))
+        same_r.append((same["rig_time_s"] / f["rig_time_s"], p))
+        errs.append((f["estimate_s"] / same["rig_time_s"], p))
         h = f["holdout"]
         meds.append((h["median_kpa"], p))
         p95s.append((h["p95_kpa"], p))
+        own = (f"{reach / 1e6:.2f} s, {same['rig_time_s'] / 60:.1f} min, {same_r[-1][0]:.1f}x" if reach > t_max
+               else f"{t_max / 1e6:.2f} s (nominal), as left")
         lines.append(f"| {p} | {f['settle_ms'] / 1000:.2f} s | {f['experiments']}, {f['rig_time_s'] / 60:.1f} min | "
-                     f"{f['in_range_s'] / 60:.1f} min | {pp['rig_time_s'] / 60:.1f} min | {ratios[-1][0]:.1f}x | "
-                     f"{own[-1][0]:.1f}x | {h['median_kpa']:.3f} kPa | {h['p95_kpa']:.3f} kPa |")
+                     f"{pp['rig_time_s'] / 60:.1f} min, {nominal[-1][0]:.1f}x | {own} | {errs[-1][0]:.2f} | "
+                     f"{h['median_kpa']:.3f} kPa | {h['p95_kpa']:.3f} kPa |")
 
     def under(rows, goal):
         return [p for v, p in rows if v < goal]
 
     lines += ["", f"Over the {len(plants)} plants: held-out median worst {max(meds)[0]:.3f} kPa ({max(meds)[1]}), "
-              f"p95 worst {max(p95s)[0]:.3f} kPa ({max(p95s)[1]}); rig time ratio median "
-              f"{statistics.median(v for v, _ in ratios):.1f}x, least {min(ratios)[0]:.1f}x ({min(ratios)[1]}), "
-              f"under 10x on {len(under(ratios, 10))} ({', '.join(under(ratios, 10)) or 'none'}); on the paper's "
-              f"range least {min(own)[0]:.1f}x ({min(own)[1]}), under 10x on {len(under(own, 10))} "
-              f"({', '.join(under(own, 10)) or 'none'}).", ""]
+              f"p95 worst {max(p95s)[0]:.3f} kPa ({max(p95s)[1]}); rig time ratio to the paper's grid over the same "
+              f"on-times median {statistics.median(v for v, _ in same_r):.1f}x, least {min(same_r)[0]:.1f}x "
+              f"({min(same_r)[1]}), under 10x on {len(under(same_r, 10))} ({', '.join(under(same_r, 10)) or 'none'}); "
+              f"to the paper's grid at the nominal maximum least {min(nominal)[0]:.1f}x ({min(nominal)[1]}), under "
+              f"10x on {len(under(nominal, 10))} ({', '.join(under(nominal, 10)) or 'none'}). The paper's time "
+              f"estimated from the fast sweep against the paper plan run: {min(errs)[0]:.2f} ({min(errs)[1]}) to "
+              f"{max(errs)[0]:.2f} ({max(errs)[1]}), median {statistics.median(v for v, _ in errs):.2f}.", ""]
     return lines
 
 
@@ -339,7 +354,7 @@ def vboard_section():
              "Board seconds per wall second, from the board's own log (`vboard: ... s of board time in ... s of wall "
              "time`), 0.9 mm, this 2-core machine. Goal: >= 20x, and the default fast plan calibrates over the pty in "
              "<= 3 min.", "", "| run | wall time | board time | board s per wall s |", "|---|---|---|---|",
-             f"| `host/calibrate.py --port` (fast plan, 500 experiments and 40 held out) | {cal[1]:.0f} s | {cal[0]:.0f} s "
+             f"| `host/calibrate.py --port` (fast plan, at most {FAST_BUDGET} experiments, and 40 held out) | {cal[1]:.0f} s | {cal[0]:.0f} s "
              f"| {cal[0] / cal[1]:.1f}x |",
              f"| `examples/grasp.py --port` x3 (inverse-plus, closed loop) | {loop[1]:.0f} s | {loop[0]:.0f} s | "
              f"{loop[0] / loop[1]:.1f}x |", ""]

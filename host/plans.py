@@ -127,11 +127,11 @@ class PaperPlan:
         window_ms = min(s.settle_ms for s in samples)
         waits = {CHARGE: [], DISCHARGE: []}  # the seeking valve -> what its seeks waited
         for prev, s in zip(samples, samples[1:]):
-            d = 0 if s.target_pa is None else s.target_pa - prev.p_after_pa
-            if abs(d) > SEEK_TOL_PA:
-                valve = CHARGE if d > 0 else DISCHARGE
+            valve = _seek_valve(prev, s)
+            if valve is not None:
+                d = abs(s.target_pa - prev.p_after_pa)
                 waits[valve].append(s.rig_ms - s.on_us / 1000 - s.settle_ms
-                                    - seek_pulse(valve, prev.p_after_pa, abs(d)).on_us / 1000)
+                                    - seek_pulse(valve, prev.p_after_pa, d).on_us / 1000)
         by_t = {v: {} for v in own}
         for v, got in own.items():
             for s in got:
@@ -321,7 +321,7 @@ class FastPlan:
         reaches = {v: self._reach(samples, _own(samples, v), v) for v in (CHARGE, DISCHARGE)}
         if self._out_of_time(samples, max(r[-1] for r in reaches.values())):
             return None
-        if self.time_ratio is not None and self._seek_due(samples):
+        if self._seek_due(samples):
             # The last pulse again, from where it started, as the paper plan's next experiment
             # would: the seek it takes is what the rig-time estimate needs.
             return Request(samples[-1].valve, samples[-1].on_us, samples[-1].p_before_pa)
@@ -364,14 +364,13 @@ class FastPlan:
     def _seek_due(self, samples):
         """True when the seek back from the last pulse is one its valve is owed: each valve seeks
         once in every SEEK_EVERY experiments."""
-        if not samples or samples[-1].target_pa is not None or samples[-1].status & CLIPPED:
+        if self.time_ratio is None or not samples:
             return False
         last = samples[-1]
-        if abs(last.dp_pa) <= SEEK_TOL_PA:
+        if last.target_pa is not None or last.status & CLIPPED or abs(last.dp_pa) <= SEEK_TOL_PA:
             return False
-        back = -1 if last.dp_pa > 0 else 1
-        seeks = sum(1 for prev, s in zip(samples, samples[1:])
-                    if s.target_pa is not None and (s.target_pa - prev.p_after_pa) * back > SEEK_TOL_PA)
+        back = DISCHARGE if last.dp_pa > 0 else CHARGE
+        seeks = sum(1 for prev, s in zip(samples, samples[1:]) if _seek_valve(prev, s) == back)
         return seeks < len(samples) // SEEK_EVERY
 
     def _out_of_time(self, samples, reach_us):
@@ -398,6 +397,15 @@ class FastPlan:
 def _own(samples, valve):
     """A valve's samples whose pulse ran its full on-time (not clipped at the pressure limit)."""
     return [s for s in samples if s.valve == valve and not s.status & CLIPPED]
+
+
+def _seek_valve(prev, s):
+    """The valve that seeked sample s back from where prev settled, or None (no seek, or one within
+    the tolerance, which opens nothing)."""
+    d = 0 if s.target_pa is None else s.target_pa - prev.p_after_pa
+    if abs(d) <= SEEK_TOL_PA:
+        return None
+    return CHARGE if d > 0 else DISCHARGE
 
 
 def _edge(valve):

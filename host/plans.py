@@ -65,7 +65,7 @@ RIG_TIME_RATIO = 11.5
 ESTIMATE_EVERY = 25  # samples between estimates (one takes ~0.1 s)
 SEEK_EVERY = 50  # each valve seeks back once in this many experiments: the paper plan's seeks measured
 SHORT_MOVE_PA = 100  # a settled change this large is the valve's (the sensor's noise is ~20 Pa rms)
-SHORT_STEP_US = 1000  # short on-times are whole ms: what a loop on a 1 ms tick realizes
+SHORT_STEP_US = 1000  # short on-times are whole ms: a search this fine takes a few experiments
 SHORT_RUNGS_MS = (0, 1, 2, 4)  # past the shortest pulse that moves the pressure
 SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::3]  # 0, 10, 25, 40, 55 kPa
 

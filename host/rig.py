@@ -11,6 +11,7 @@ from shared.experiment import DONE, Experiment
 from shared.valves import CHARGE, DISCHARGE
 from sim.loop import to_pa
 from sim.plugin import make_plant, nominal_orifice, plant_name
+from sim.timed import TimedValves
 
 TICK_US = 1000
 
@@ -50,7 +51,8 @@ class Rig:
 
 
 class SimRig(Rig):
-    """The experiment primitive in-process, over a plant plug-in, on a virtual 1 ms clock.
+    """The experiment primitive in-process, over a plant plug-in, on a virtual 1 ms clock whose
+    pulses end on the microsecond (sim/timed.py).
 
     Each experiment starts from a fresh plant settled at the previous experiment's end (or
     0 kPa): the plant is only ever driven through ``reset``/``step``, and a run is a pure
@@ -83,12 +85,14 @@ class SimRig(Rig):
         plant = make_plant(*self.spec)
         plant.reset(self.start_kpa)
         exp = Experiment(**self.experiment_args)
+        valves = TimedValves()  # the pulse ends on its microsecond, as a board's timer ends it
+        exp.hw = valves.hw
         now = 0
         sensed = self.start_kpa
         exp.start(now, valve, on_us, target_pa, self.settled_pa)
         while exp.phase != DONE:
             bits = exp.update(now, to_pa(sensed))
-            sensed = plant.step(TICK_US * 1e-6, bits == CHARGE, bits == DISCHARGE)
+            sensed = valves.step(plant, TICK_US, bits)
             now += TICK_US
         self.start_kpa = exp.p_after / 1000.0
         self.settled_pa = exp.p_after

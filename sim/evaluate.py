@@ -24,7 +24,8 @@ from sim.plugin import (PlantSpecError, add_plant_options, canonical, die, make_
                         plant_name)
 
 CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "pid-pwm", "oracle")
-CALIBRATION_CODE = ("host/plans.py", "host/invert.py", "host/rig.py", "shared/experiment.py", "shared/blob.py")
+CALIBRATION_CODE = ("host/plans.py", "host/invert.py", "host/rig.py", "sim/timed.py", "shared/experiment.py",
+                    "shared/blob.py")
 DT_S = 1e-3
 
 

@@ -10,6 +10,7 @@ import json
 
 from shared.compat import ticks_add
 from shared.valves import CHARGE, DISCHARGE
+from sim.timed import TimedValves
 
 TRACE_FORMAT = "pneu-trace/1"
 
@@ -39,7 +40,8 @@ def run(plant, controller, reference, duration_s, p0_kpa, dt_s=1e-3, trace=None)
     """Run the loop; ``reference(t_s) -> kPa``.  Returns per-tick lists (t, ref, p, sensed, valves).
 
     The plant starts settled at p0_kpa.  Each tick: sense, decide, then apply the valves for one
-    plant step, as a board's loop would.
+    plant step, as a board's loop would; a pulse that the controller's pulse timer starts ends on
+    its microsecond, as a board's one-shot timer ends it (sim/timed.py).
     """
     plant.reset(p0_kpa)
     n = int(round(duration_s / dt_s))
@@ -48,6 +50,9 @@ def run(plant, controller, reference, duration_s, p0_kpa, dt_s=1e-3, trace=None)
     sensed = p0_kpa
     now = 0
     has_true = hasattr(plant, "true_kpa")
+    valves = TimedValves()
+    if getattr(controller, "timer", None) is not None:
+        controller.timer.hw = valves.hw
     feed_supply = hasattr(plant, "sensed_supply_kpa") and hasattr(controller, "supply_pa")
     for k in range(n):
         t = k * dt_s
@@ -59,7 +64,10 @@ def run(plant, controller, reference, duration_s, p0_kpa, dt_s=1e-3, trace=None)
         if trace:
             trace.tick(now, p_pa, ref_pa, bits, controller.supply_pa if feed_supply else None)
         charge, discharge = bool(bits & CHARGE), bool(bits & DISCHARGE)
-        sensed = plant.step(dt_s, charge, discharge)
+        if valves.valve or valves.spent:  # a timed pulse runs, or has just ended
+            sensed = valves.step(plant, dt_us, bits & (CHARGE | DISCHARGE))
+        else:
+            sensed = plant.step(dt_s, charge, discharge)
         out["t"].append(t + dt_s)
         out["ref"].append(ref)
         out["p"].append(plant.true_kpa if has_true else sensed)

@@ -34,7 +34,7 @@ SIGNALS = ("large-step", "small-step", "dynamic")
 DRIFTS = (("nominal", None), ("supply 70 kPa", {"supply_kpa": 70}), ("30 % stiffer wall", {"wall_stiffness_scale": 1.3}),
           ("orifice clogged 25 %", {"orifice_area_scale": 0.75}))
 ANY_EXTRA = 6  # openings beyond the oracle's on large-step that the search of any plan goes up to
-SEARCH_CODE = ("sim/step_search.py", "sim/oracle.py", "sim/signals.py", "sim/characterize.py", "sim/plugin.py")
+SEARCH_CODE = ("sim/step_search.py", "sim/oracle.py", "sim/timed.py", "sim/signals.py", "sim/characterize.py", "sim/plugin.py")
 
 
 NO_RESIDUAL = ALL & ~dict(OPTION_NAMES)["residual"]

@@ -12,6 +12,12 @@ from sim.plugin import die, make_plant
 from sim.signals import get
 
 
+def best_ticks(plant, target_kpa, now_kpa, dt_s=1e-3):
+    """The oracle's best single pulse in the whole ticks that these plans are made of."""
+    charge, on_us = oracle.best_pulse(plant, target_kpa, now_kpa, dt_s)
+    return charge, max(1, int(round(on_us / (dt_s * 1e6))))
+
+
 def step_errors(plant, target_kpa, pulses, step_s, dt_s=1e-3):
     """Squared error (kPa^2 s) over one step, and over its second half (the SS window), of a copy
     of the plant driven by pulses [(start tick, ticks, charge), ...]."""
@@ -36,7 +42,7 @@ def step_plans(plant, target_kpa, now_kpa, step_s, scales, fractions, waits_s, d
     then that pulse stretched by each of scales (still one opening); then two openings, the
     first a fraction of the best single pulse and the second, after a wait, the pulse that then
     settles on the target."""
-    charge, ticks = oracle.best_pulse(plant, target_kpa, now_kpa, dt_s)
+    charge, ticks = best_ticks(plant, target_kpa, now_kpa, dt_s)
     for s in (1.0,) + tuple(scales):
         t = max(1, int(round(ticks * s)))
         yield (t, 0, 0, charge) + step_errors(plant, target_kpa, [(0, t, charge)], step_s, dt_s)
@@ -50,7 +56,7 @@ def step_plans(plant, target_kpa, now_kpa, step_s, scales, fractions, waits_s, d
             at = copy.deepcopy(sim)
             for _ in range(wait):
                 at.step(dt_s, False, False)
-            c2, t2 = oracle.best_pulse(at, target_kpa, now_kpa, dt_s)  # now_kpa: the same valve again
+            c2, t2 = best_ticks(at, target_kpa, now_kpa, dt_s)  # now_kpa: the same valve again
             pulses = [(0, t1, charge), (t1 + wait, t2, c2)]
             yield (t1, wait, t2, c2) + step_errors(plant, target_kpa, pulses, step_s, dt_s)
 
@@ -230,7 +236,7 @@ def any_plan(plant_steps, most_extra, progress=lambda m: None, dt_s=1e-3):
     most is searched next, until the best choices pick searched steps only."""
     options, searched, oracles = [], [], []
     for plant, target, step_s in plant_steps:
-        charge, ticks = oracle.best_pulse(plant, target, plant.true_kpa, dt_s)
+        charge, ticks = best_ticks(plant, target, plant.true_kpa, dt_s)
         single = free_plan(plant, target, step_s, charge, ticks, 1, dt_s)[0]
         floor = floor_error(plant, target, step_s, charge, dt_s)
         options.append([(0, single), (1, floor), (2, floor)])

@@ -30,7 +30,7 @@ CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "oracle")
 ORACLE_MIN_HOLD_S = 0.5  # one pulse a step is the limit only where a step has time to settle
 # What a run's metrics come from: the controllers, the loop, the plants, the calibration, the signals.
 CODE = tuple(str(p.relative_to(ROOT)) for p in sorted((ROOT / "shared").glob("*.py"))) + tuple(
-    f"sim/{m}.py" for m in ("loop", "evaluate", "oracle", "metrics", "signals", "pidpwm", "tune")) + tuple(
+    f"sim/{m}.py" for m in ("loop", "timed", "evaluate", "oracle", "metrics", "signals", "pidpwm", "tune")) + tuple(
     f"host/{m}.py" for m in ("plans", "invert", "rig")) + tuple(plant_files())
 
 

@@ -197,10 +197,10 @@ def test_descend_finds_the_integer_minimum_and_least_keeps_the_best_within_each_
 
 
 def test_a_free_plan_beats_one_pulse_and_none_beats_the_floor():
-    from sim import oracle, step_search
+    from sim import step_search
     plant = slow_wall()
     plant.reset(5.0)
-    charge, ticks = oracle.best_pulse(plant, 23.0, 5.0)
+    charge, ticks = step_search.best_ticks(plant, 23.0, 5.0)
     one, x1 = step_search.free_plan(plant, 23.0, 2.0, charge, ticks, 1)
     two, x2 = step_search.free_plan(plant, 23.0, 2.0, charge, ticks, 2)
     floor = step_search.floor_error(plant, 23.0, 2.0, charge)

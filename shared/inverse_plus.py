@@ -286,7 +286,7 @@ class InversePlus(Windowed):
         if not charge:
             moved = -moved
             back = -back
-        if 4 * self.lut.resolution_pa(self.close_pa, 1 if charge else -1) <= moved < _BIG_PA:
+        if 4 * self.lut.resolution_pa(self.close_pa, 1 if charge else -1) <= moved:
             self._learn(charge, back if back > 0 else 0)
 
     def _learn(self, charge, back):

@@ -16,6 +16,12 @@ def plant_at(kpa, orifice=0.6):
     return p
 
 
+def stepped(plant, steps):
+    # The plant driven by hand: (ms, charge, discharge) per step.
+    for ms, c, d in steps:
+        plant.step(ms * 1e-3, c, d)
+
+
 def settle(plant, ticks=1500):
     s = None
     for _ in range(ticks):
@@ -31,11 +37,7 @@ def test_a_timed_pulse_steps_the_plant_to_its_end_and_the_rest_of_that_tick_clos
         v.step(a, 1000, CHARGE)
     v.step(a, 1000, CHARGE)  # ... and may not yet have noticed: the timer has closed it
     assert v.valve == 0
-    for _ in range(3):
-        b.step(1e-3, True, False)
-    b.step(0.5e-3, True, False)
-    b.step(0.5e-3, False, False)
-    b.step(1e-3, False, False)
+    stepped(b, [(1, True, False)] * 3 + [(0.5, True, False), (0.5, False, False), (1, False, False)])
     assert settle(a) == settle(b)
 
 
@@ -49,11 +51,7 @@ def test_a_valve_the_loop_closes_early_stays_closed_and_the_next_pulse_is_timed_
     assert v.valve == 0
     v.hw(DISCHARGE, 500)
     v.step(a, 1000, DISCHARGE)
-    for _ in range(2):
-        b.step(1e-3, False, True)
-    b.step(1e-3, False, False)
-    b.step(0.5e-3, False, True)
-    b.step(0.5e-3, False, False)
+    stepped(b, [(1, False, True)] * 2 + [(1, False, False), (0.5, False, True), (0.5, False, False)])
     assert settle(a) == settle(b)
 
 

@@ -60,7 +60,9 @@ CAP_US = 6000000  # the firmware's default maximum on-time
 FAST_BUDGET = 500
 # The fast plan also stops at this fraction of the paper plan's rig time, estimated on the rig as
 # it goes (PaperPlan.rig_time_estimate_s): #4's goal of 10x less, and 15 % for the estimate's
-# worst over-estimate (against the paper plan run on the 25 zoo plants: 0.84 .. 1.15, BENCHMARKS.md).
+# worst over-estimate (against the paper plan run on the 25 zoo plants: 0.84 .. 1.15 when chosen;
+# with pulses timed to the microsecond 0.84 .. 1.28, zoo:12, whose ratio still came out 11.0x:
+# BENCHMARKS.md).
 RIG_TIME_RATIO = 11.5
 ESTIMATE_EVERY = 25  # samples between estimates (one takes ~0.1 s)
 SEEK_EVERY = 50  # each valve seeks back once in this many experiments: the paper plan's seeks measured

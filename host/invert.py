@@ -9,7 +9,8 @@ on-times a row is left to interpolate along on-time (the change moves fast with 
 pressure, so copying a sample from kilopascals away is worse), and only past them does it take
 the nearest samples up to FAR_PA away.  Along each row, dP(t_on) is made monotone by
 isotonic regression (pool-adjacent-violators), then inverted onto the uniform error axis by
-linear interpolation.  The change of the shortest on-time is the row's dead zone; errors below
+linear interpolation.  The error axis is fine over the changes of the pulses shorter than the
+paper's 20 ms (where a valve that opens partly makes its change bend) and coarse beyond.  The change of the shortest on-time is the row's dead zone; errors below
 it keep the shortest on-time in the cells (the lookup returns 0 there).  Beyond the largest
 measured change the on-time is extrapolated along the last segment, up to the valve maximum;
 a row whose change stopped growing (vented to the floor) answers larger errors with the
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.plans import SHORT_MOVE_PA
+from host.plans import SHORT_MOVE_PA, T_MIN_US
 from shared.blob import build
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -29,7 +30,14 @@ from shared.valves import CHARGE, DISCHARGE
 # linearly between rows, and near a full vent the on-time for an error moves steeply with the
 # start pressure (held-out p95 0.46-0.62 -> 0.31-0.46 kPa, the same samples).
 P_AXIS = (0, 1250, 45)  # p0, step, points: 0 .. 55 kPa
-E_AXIS = (0, 1375, 41)  # e0, step, points: 0 .. 55 kPa
+E_AXIS = (0, 1375, 41)  # e0, step, points: 0 .. 55 kPa, the coarse segment
+# The fine segment: this many steps up to the largest change measured with a pulse shorter than
+# the paper's 20 ms, where a valve that opens partly bends the change (on paper-0.6 at 41 kPa the
+# coarse axis read a -0.5 kPa error as 6.1 ms where 4 ms makes it).  On 6 plants x 4 references,
+# against the coarse axis alone: inverse-plus SS RMSE x0.95 and openings x0.98 in the median,
+# paper-0.6 large-step 37 -> 14 openings; a 275 Pa axis all over gave x0.91 / x0.97 at 5x the
+# blob, and 40 steps here no more than 20.
+FINE_STEPS = 20
 NEAR_PA = 2500  # an on-time's samples tell a row this close to one of them, or between two of
 SPAN_PA = 7500  # them this far apart; a row interpolates other on-times from its neighbours in
 FAR_PA = 7500  # on-time, and past its first or last takes the nearest samples up to this far
@@ -46,6 +54,7 @@ class InversionError(ValueError):
 @dataclass
 class ValveTable:
     valve: int
+    e_axis: tuple  # (e0, step, points, fine step, fine steps): error_axis()
     on_times_us: np.ndarray  # the calibrated on-times, ascending
     forward_pa: np.ndarray  # rows x on-times: monotone settled |dP| (NaN where no data)
     cells_us: np.ndarray  # rows x errors: the inverse, on-time in us
@@ -89,8 +98,25 @@ def rows_pa(p_axis=P_AXIS):
     return p0 + dp * np.arange(n)
 
 
-def errors_pa(e_axis=E_AXIS):
-    return rows_pa(e_axis)  # the same (start, step, points) axis
+def error_axis(times, grid, e_axis=E_AXIS):
+    """(e0, step, points, fine step, fine steps) over e_axis's span: FINE_STEPS steps up to the
+    largest change of the on-times shorter than T_MIN_US (in grid, rows x times), then e_axis's
+    step; uniform where no such on-time was measured or its changes are too large to refine."""
+    e0, de, n = e_axis
+    short = np.flatnonzero(times < T_MIN_US)
+    knee = np.nanmax(grid[:, short]) if len(short) and not np.all(np.isnan(grid[:, short])) else 0.0
+    fine = int(np.ceil(knee / FINE_STEPS))
+    if fine < 1 or fine >= de:
+        return (e0, de, n, 0, 0)
+    coarse = int(np.ceil((de * (n - 1) - fine * FINE_STEPS) / de))
+    return (e0, de, FINE_STEPS + coarse + 1, fine, FINE_STEPS)
+
+
+def errors_pa(e_axis):
+    """The errors of an error_axis()'s columns."""
+    e0, de, n, fine, n_fine = e_axis
+    j = np.arange(n)
+    return e0 + np.where(j <= n_fine, fine * j, fine * n_fine + de * (j - n_fine))
 
 
 def forward_grid(samples, valve, p_axis=P_AXIS):
@@ -165,7 +191,8 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
     times, grid, weights = forward_grid(samples, valve, p_axis)
     if len(times) < 2:
         raise InversionError(f"{'charge' if valve == CHARGE else 'discharge'} valve: fewer than 2 on-times measured")
-    errors = errors_pa(e_axis)
+    axis = error_axis(times, grid, e_axis)
+    errors = errors_pa(axis)
     ne = len(errors)
     cells = np.full((grid.shape[0], ne), times[0])
     dead = np.full(grid.shape[0], float(UNREACHABLE_PA))
@@ -207,7 +234,7 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
     for g in np.flatnonzero(~known):
         src = have[np.argmin(np.abs(have - g))]
         cells[g], dead[g], forward[g] = cells[src], dead[src], forward[src]
-    return ValveTable(valve, times, forward, cells, dead)
+    return ValveTable(valve, axis, times, forward, cells, dead)
 
 
 def check_monotone(samples):
@@ -253,8 +280,9 @@ def build_blob(samples, t_max_us, meta, p_axis=P_AXIS, e_axis=E_AXIS):
     for t in tables:
         units = np.clip(np.round(t.cells_us / unit), 1, 65535).astype(int)
         dz = np.clip(np.ceil(t.dead_zone_pa), 0, UNREACHABLE_PA).astype(int)
-        packed.append((t.valve, p_axis[0], p_axis[1], e_axis[0], e_axis[1], int(-(-t_max_us // unit)),
-                       [int(x) for x in units.ravel()], [int(x) for x in dz]))
+        e0, de, _, fine, n_fine = t.e_axis
+        packed.append((t.valve, p_axis[0], p_axis[1], e0, de, int(-(-t_max_us // unit)),
+                       [int(x) for x in units.ravel()], [int(x) for x in dz], fine, n_fine))
     ov = overshoot_pct(samples)
     meta = dict(meta) if ov is None else dict(meta, overshoot_pct=ov)
     text = "\n".join(f"{k}={v}" for k, v in meta.items())

@@ -25,7 +25,7 @@ def lut_grids(lut):
     out = []
     for name, t in (("inflation", lut.infl), ("deflation", lut.defl)):
         rows = (t.p0_pa + t.dp_pa * np.arange(t.np)) / 1000.0
-        errs = (t.e0_pa + t.de_pa * np.arange(t.ne)) / 1000.0
+        errs = np.array([t.error_pa(j) for j in range(t.ne)]) / 1000.0
         grid = np.array([[t.cell(i, j) for j in range(t.ne)] for i in range(t.np)]) * lut.unit_us / 1000.0
         dz = np.array([t.dead_zone(i) for i in range(t.np)]) / 1000.0
         grid = np.where(errs[None, :] < dz[:, None], np.nan, grid)

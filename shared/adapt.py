@@ -41,7 +41,7 @@ class Adapter:
         else:
             t = lut.defl
             e = -dp_pa
-        if on_units <= 0 or e <= t.e0_pa or e >= t.e0_pa + t.de_pa * (t.ne - 1):
+        if on_units <= 0 or e <= t.e0_pa or e >= t.e_end_pa:
             return self._refuse(OUTSIDE)
         lut._locate(t, p0_pa)
         lut._locate_e(t, e)
@@ -61,7 +61,7 @@ class Adapter:
         dp = t.dp_pa
         w1 = (lut._fp * 8 + (dp >> 1)) // dp  # weight of the upper row, in 1/8
         row = lut._i
-        jc = lut._j + (1 if 2 * lut._fe >= t.de_pa else 0)
+        jc = lut._j + (1 if 2 * lut._fe >= lut._de else 0)
         ok0 = self._step(t, row, 8 - w1, jc, r, 0)
         ok1 = self._step(t, row + 1, w1, jc, r, t.ne)
         if not (ok0 and ok1):

@@ -1,7 +1,7 @@
 # Integer lookup of the inverted tables: on-time from (pressure, pressure error).
 #
-# Bilinear interpolation over the uniform (pressure, |error|) grid, in two stages (along
-# pressure, then along error).  Rounding rule: every stage rounds half up,
+# Bilinear interpolation over the (pressure, |error|) grid, in two stages (along pressure, then
+# along error); the pressure axis is uniform, the error axis uniform in each of its two segments.  Rounding rule: every stage rounds half up,
 #     lerp(a, b, f, d) = a + ((b - a) * f + d // 2) // d
 # so the result is within 1 table unit of exact bilinear interpolation.  The header limits
 # (|b - a| <= 65535, 0 <= f <= d <= 16383) keep each product below 2**30, the small-int range
@@ -24,6 +24,7 @@ class Lut:
         self._fp = 0
         self._j = 0  # last _locate_e: error column and remainder in Pa (scratch)
         self._fe = 0
+        self._de = 1
 
     def _locate(self, t, p_pa):
         dp = t.dp_pa
@@ -74,26 +75,37 @@ class Lut:
         return z
 
     def _locate_e(self, t, e):
-        # _locate's clamping along the error axis (kept apart: the hot path returns no tuple)
-        de = t.de_pa
+        # _locate's clamping along the error axis and its two segments (kept apart: the hot path
+        # returns no tuple); _de is the step of the segment found.
         v = e - t.e0_pa
         if v <= 0:
             self._j = 0
             self._fe = 0
+            self._de = t.fine_de_pa if t.fine_n else t.de_pa
             return
-        j = v // de
+        if v < t.knee_pa:
+            de = t.fine_de_pa
+            j = v // de
+            self._j = j
+            self._fe = v - j * de
+            self._de = de
+            return
+        de = t.de_pa
+        self._de = de
+        v -= t.knee_pa
+        j = v // de + t.fine_n
         if j >= t.ne - 1:
             self._j = t.ne - 2
             self._fe = de
         else:
             self._j = j
-            self._fe = v - j * de
+            self._fe = v - (j - t.fine_n) * de
 
     def _units(self, t):
         # Bilinear on-time (table units, unclamped) at the last _locate and _locate_e.
         buf = t.buf
         dp = t.dp_pa
-        de = t.de_pa
+        de = self._de
         fp = self._fp
         fe = self._fe
         o = t.table_off + 2 * (self._i * t.ne + self._j)

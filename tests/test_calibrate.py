@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from host.invert import E_AXIS, P_AXIS
+from host.invert import E_AXIS, FINE_STEPS, P_AXIS
 from host.plans import PaperPlan, t_max_for
 from host.rig import SimRig
 from host.samples import read
@@ -83,7 +83,10 @@ def test_plots_written(fast_0_9):
 def test_blob_round_trip_cpython(fast_0_9):
     d, _ = fast_0_9
     header, infl, defl = parse((d / "lut.bin").read_bytes())
-    assert (infl.np, infl.ne, defl.np, defl.ne) == (P_AXIS[2], E_AXIS[2]) * 2
+    assert (infl.np, defl.np) == (P_AXIS[2], P_AXIS[2])
+    for t in (infl, defl):  # the fast plan's short pulses give the error axis its fine segment
+        assert t.fine_n == FINE_STEPS and t.fine_de_pa < E_AXIS[1]
+        assert t.e_end_pa >= E_AXIS[1] * (E_AXIS[2] - 1) > t.error_pa(t.ne - 2)
     assert "plan=fast" in header["meta"]
 
 

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from host.invert import SECANT_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
+from host.invert import E_AXIS, FINE_STEPS, SECANT_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
 from host.plans import (ESTIMATE_EVERY, PAPER_PRESSURES_PA, RIG_TIME_RATIO, SEEK_EVERY, SHORT_MOVE_PA, FastPlan,
                         PaperPlan)
 from host.rig import Sample
@@ -60,7 +60,7 @@ def test_a_row_vented_to_the_floor_answers_larger_errors_with_the_pulse_that_get
     times = (20000, 100000, 200000, 400000, 800000, 1600000, 3200000)
     samples = [sample(DISCHARGE, t, p0, vent(p0, t)) for t in times for p0 in range(0, 55001, 2500)]
     table = invert_valve(samples, DISCHARGE, 5000000)
-    errors = errors_pa()
+    errors = errors_pa(table.e_axis)
     g = list(rows_pa()).index(5000)
     row = table.cells_us[g]
     assert np.all(np.diff(row) >= 0)
@@ -210,6 +210,27 @@ def test_a_row_whose_shortest_pulse_moved_nothing_keeps_the_plans_smallest_move_
     table = invert_valve(samples, CHARGE, 1000000)
     assert np.all(table.dead_zone_pa == SHORT_MOVE_PA)
     assert SHORT_MOVE_PA < 200 + 40 * 3  # the next rung's change lies above it
+
+
+def test_the_error_axis_is_fine_over_the_changes_of_pulses_shorter_than_the_papers():
+    # A valve that opens partly: the change bends over the first milliseconds.  The fine segment
+    # spans the largest change under 20 ms, so the table holds the bend; the axis still reaches
+    # the coarse axis's span.
+    times = (2000, 3000, 4000, 6000, 12000, 20000, 40000, 80000)
+    bend = lambda t: 3000 * (1 - math.exp(-t / 8000)) ** 2 + 50 * t / 1000
+    samples = [sample(CHARGE, t, p0, bend(t)) for t in times for p0 in range(0, 55001, 2500)]
+    table = invert_valve(samples, CHARGE, 1000000)
+    e0, de, n, fine, n_fine = table.e_axis
+    assert n_fine == FINE_STEPS and fine * n_fine >= bend(12000) > fine * (n_fine - 1)
+    errors = errors_pa(table.e_axis)
+    assert errors[-1] >= E_AXIS[1] * (E_AXIS[2] - 1) > errors[-2]
+    # On a column of the fine segment the cell is the on-time that makes that change.
+    g, j = 10, n_fine // 2
+    t_true = next(t for t in np.arange(2000, 12000, 10) if bend(t) >= errors[j])
+    assert abs(table.cells_us[g, j] - t_true) < 300, (table.cells_us[g, j], t_true)
+    # The paper's grid has no pulse under 20 ms: a uniform axis.
+    paper = [s for s in samples if s.on_us >= 20000]
+    assert invert_valve(paper, CHARGE, 1000000).e_axis == (*E_AXIS, 0, 0)
 
 
 def test_overshoot_is_the_median_peak_past_the_settled_end_of_the_clean_charges_large_enough_to_tell():

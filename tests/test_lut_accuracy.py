@@ -13,7 +13,7 @@ from shared.valves import CHARGE, DISCHARGE
 QUERIES = 100_000
 
 
-def random_blob(rng, n_p, n_e, dp, de, e0, unit):
+def random_blob(rng, n_p, n_e, dp, de, e0, unit, fine=(0, 0)):
     tables = []
     for valve in (CHARGE, DISCHARGE):
         steps = rng.integers(0, 2500, size=(n_p, n_e))
@@ -21,20 +21,22 @@ def random_blob(rng, n_p, n_e, dp, de, e0, unit):
         dz = rng.integers(0, 3 * de, size=n_p)
         t_max = int(cells.max() - rng.integers(0, 2000))
         tables.append((valve, int(rng.integers(-5000, 5000)), dp, e0, de, t_max,
-                       [int(c) for c in cells.ravel()], [int(z) for z in dz]))
+                       [int(c) for c in cells.ravel()], [int(z) for z in dz], *fine))
     return build(tables, unit, 1000, "test=accuracy"), tables
 
 
 def reference(table, p, e):
     """Float bilinear of cells and dead zone, saturated at the edges and at t_max."""
-    _, p0, dp, e0, de, t_max, cells, dz = table
+    _, p0, dp, e0, de, t_max, cells, dz, fine_de, fine_n = table
     n_p = len(dz)
     c = np.asarray(cells, float).reshape(n_p, -1)
     n_e = c.shape[1]
+    k = np.arange(n_e)
+    errors = e0 + np.where(k <= fine_n, fine_de * k, fine_de * fine_n + de * (k - fine_n))
     ip = np.clip((p - p0) / dp, 0, n_p - 1)
     i = np.minimum(np.floor(ip).astype(int), n_p - 2)
     fp = ip - i
-    ie = np.clip((e - e0) / de, 0, n_e - 1)
+    ie = np.interp(e, errors, k)  # the fractional column, saturated at both ends
     j = np.minimum(np.floor(ie).astype(int), n_e - 2)
     fe = ie - j
     lo = c[i, j] * (1 - fp) + c[i + 1, j] * fp
@@ -44,14 +46,15 @@ def reference(table, p, e):
     return val, zone
 
 
-@pytest.mark.parametrize("grid", [(13, 51, 4583, 1000, 300, 100), (5, 9, 16383, 16383, 0, 8191),
-                                  (23, 41, 2500, 750, 1000, 50), (2, 2, 1, 1, 0, 1)])
+@pytest.mark.parametrize("grid", [(13, 51, 4583, 1000, 300, 100, 0, 0), (5, 9, 16383, 16383, 0, 8191, 0, 0),
+                                  (23, 41, 2500, 750, 1000, 50, 0, 0), (2, 2, 1, 1, 0, 1, 0, 0),
+                                  (45, 58, 1250, 1375, 0, 10, 97, 20), (5, 9, 16383, 16383, 0, 8191, 16383, 7)])
 def test_integer_lookup_within_one_unit(grid):
-    n_p, n_e, dp, de, e0, unit = grid
+    n_p, n_e, dp, de, e0, unit, fine_de, fine_n = grid
     rng = np.random.default_rng(sum(grid))
-    blob, tables = random_blob(rng, n_p, n_e, dp, de, e0, unit)
+    blob, tables = random_blob(rng, n_p, n_e, dp, de, e0, unit, (fine_de, fine_n))
     lut = Lut(blob)
-    span_p, span_e = dp * (n_p - 1), e0 + de * (n_e - 1)
+    span_p, span_e = dp * (n_p - 1), lut.infl.e_end_pa
     # A quarter of the queries beyond the grid, the rest inside; all inputs integers in Pa.
     p = rng.integers(-span_p // 4 - 100, span_p + span_p // 4 + 100, size=QUERIES)
     e = rng.integers(1, span_e + span_e // 4 + 100, size=QUERIES)

@@ -22,9 +22,10 @@ def describe(lut, size):
     for name, t in (("inflation", lut.infl), ("deflation", lut.defl)):
         zone = [t.dead_zone(i) for i in range(t.np)]
         reach = [z for z in zone if z < 65535]
+        fine = f", {t.fine_de_pa} Pa apart up to {t.error_pa(t.fine_n) / 1000:g} kPa" if t.fine_n else ""
         lines.append(f"  {name}: pressure {t.p0_pa / 1000:g}..{(t.p0_pa + t.dp_pa * (t.np - 1)) / 1000:g} kPa "
-                     f"({t.np} points), |error| {t.e0_pa / 1000:g}..{(t.e0_pa + t.de_pa * (t.ne - 1)) / 1000:g} kPa "
-                     f"({t.ne} points), on-time up to {t.t_max * lut.unit_us / 1000:g} ms, dead zone "
+                     f"({t.np} points), |error| {t.e0_pa / 1000:g}..{t.e_end_pa / 1000:g} kPa "
+                     f"({t.ne} points{fine}), on-time up to {t.t_max * lut.unit_us / 1000:g} ms, dead zone "
                      + (f"{min(reach) / 1000:.2f}..{max(reach) / 1000:.2f} kPa" if reach else "everywhere"))
     return "\n".join(lines)
 

@@ -32,11 +32,21 @@ def synthetic_blob(settle_ms=SETTLE_MS, meta="plant=synthetic\norifice_mm=0.9\ns
     return build([infl, defl], UNIT_US, settle_ms, meta)
 
 
+# The same span with the error axis's fine segment: 8 steps of 250 Pa, then 1000 Pa steps.
+FINE_DE, FINE_N, NE_FINE = 250, 8, 57
+
+
+def fine_blob():
+    infl = (CHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE_FINE, 3), synthetic_dz(NP, 300), FINE_DE, FINE_N)
+    defl = (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE_FINE, 1), synthetic_dz(NP, 200), FINE_DE, FINE_N)
+    return build([infl, defl], UNIT_US, SETTLE_MS, "plant=synthetic")
+
+
 def worst_case_blob():
     # Every limit the header allows at once: largest steps and unit, cells swinging 0..65535.
     cells = [0 if (i + j) % 2 else 65535 for i in range(4) for j in range(4)]
     dz = [0, 0, 0, 0]
-    infl = (CHARGE, -(1 << 20), MAX_STEP_PA, 0, MAX_STEP_PA, 65535, cells, dz)
+    infl = (CHARGE, -(1 << 20), MAX_STEP_PA, 0, MAX_STEP_PA, 65535, cells, dz, MAX_STEP_PA, 1)
     defl = (DISCHARGE, -(1 << 20), MAX_STEP_PA, 0, MAX_STEP_PA, 65535, cells, dz)
     return build([infl, defl], MAX_UNIT_US, 65535, "")
 

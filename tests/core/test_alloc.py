@@ -6,7 +6,7 @@ from shared.blob import MAX_UNIT_US
 from shared.compat import ticks_add
 from shared.controllers import config, make
 from shared.lut import Lut
-from tests.core.fixtures import locked, synthetic_blob, worst_case_blob
+from tests.core.fixtures import fine_blob, locked, synthetic_blob, worst_case_blob
 
 STEP = 16383  # MAX_STEP_PA
 
@@ -45,8 +45,8 @@ def run_controller(ctl, ticks, start):
 
 
 def test_lookup_allocates_nothing():
-    lut = Lut(synthetic_blob())
-    assert locked(lambda: sweep_lookup(lut, -10000, 70000, 777, 60000, 313)) > 0
+    for lut in (Lut(synthetic_blob()), Lut(fine_blob())):
+        assert locked(lambda: sweep_lookup(lut, -10000, 70000, 777, 60000, 313)) > 0
 
 
 def test_worst_case_header_stays_small_int():

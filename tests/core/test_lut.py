@@ -2,17 +2,17 @@
 
 from shared.blob import BlobError, meta_dict, parse
 from shared.lut import Lut
-from tests.core.fixtures import (DE, DP, E0, INFL_DESC, NE, NP, P0, UNIT_US, patched, raises,
-                                 synthetic_blob, synthetic_cells)
+from tests.core.fixtures import (DE, DP, E0, FINE_DE, FINE_N, INFL_DESC, NE, NE_FINE, NP, P0, UNIT_US,
+                                 fine_blob, patched, raises, synthetic_blob, synthetic_cells)
 
 
 def test_header_round_trip():
     header, infl, defl = parse(synthetic_blob())
-    assert header["version"] == (1, 0)
+    assert header["version"] == (2, 0)
     assert header["time_unit_us"] == UNIT_US and header["settle_ms"] == 1500
     assert meta_dict(header["meta"]) == {"plant": "synthetic", "orifice_mm": "0.9", "supply_kpa": "100.0"}
     assert (infl.p0_pa, infl.dp_pa, infl.np, infl.e0_pa, infl.de_pa, infl.ne) == (P0, DP, NP, E0, DE, NE)
-    assert infl.valve == 1 and defl.valve == 2
+    assert infl.valve == 1 and defl.valve == 2 and infl.fine_n == 0
     cells = synthetic_cells(NP, NE, 3)
     assert infl.cell(3, 7) == cells[3 * NE + 7]
 
@@ -25,6 +25,43 @@ def test_grid_nodes_are_exact():
             if e >= lut.resolution_pa(p, e):
                 assert lut.on_time_us(p, e) == lut.infl.cell(i, j) * UNIT_US
                 assert lut.on_time_us(p, -e) == lut.defl.cell(i, j) * UNIT_US
+
+
+def test_two_segment_error_axis():
+    lut = Lut(fine_blob())
+    t = lut.infl
+    assert (t.fine_de_pa, t.fine_n, t.ne) == (FINE_DE, FINE_N, NE_FINE)
+    knee = E0 + FINE_N * FINE_DE
+    assert [t.error_pa(j) for j in (0, 1, FINE_N, FINE_N + 1, NE_FINE - 1)] == \
+        [E0, E0 + FINE_DE, knee, knee + DE, knee + (NE_FINE - 1 - FINE_N) * DE]
+    assert t.e_end_pa == t.error_pa(NE_FINE - 1)
+    for i in (0, 5, NP - 1):
+        p = P0 + i * DP
+        for j in range(NE_FINE):
+            e = t.error_pa(j)
+            if e >= lut.resolution_pa(p, e):
+                assert lut.on_time_us(p, e) == t.cell(i, j) * UNIT_US
+                assert lut.on_time_us(p, -e) == lut.defl.cell(i, j) * UNIT_US
+    # Between nodes each segment interpolates over its own step, rounding half up.
+    for j, step in ((3, FINE_DE), (FINE_N - 1, FINE_DE), (FINE_N, DE), (20, DE)):
+        c0, c1 = t.cell(2, j), t.cell(2, j + 1)
+        for f in (1, step // 3, step // 2, step - 1):
+            want = c0 + ((c1 - c0) * f + step // 2) // step
+            assert lut.on_time_us(2 * DP, t.error_pa(j) + f) == want * UNIT_US, (j, f)
+    assert lut.on_time_us(2 * DP, 10 ** 6) == t.cell(2, NE_FINE - 1) * UNIT_US
+
+
+def test_reads_version_1_as_a_uniform_axis():
+    # Version 1 wrote the fine segment's bytes as reserved zeros: a uniform error axis.
+    lut = Lut(patched(synthetic_blob(), 4, "<B", 1))
+    assert lut.header["version"] == (1, 0) and lut.infl.fine_n == 0
+    assert lut.on_time_us(2 * DP, E0 + 10 * DE) == lut.infl.cell(2, 10) * UNIT_US
+
+
+def test_rejects_a_fine_segment_without_a_coarse_step():
+    blob = fine_blob()
+    for off, fmt, v in ((28, "<H", NE_FINE - 1), (26, "<H", 0), (26, "<H", 20000)):
+        assert "fine segment" in str(raises(BlobError, parse, patched(blob, INFL_DESC + off, fmt, v)))
 
 
 def test_midpoints_round_half_up():
@@ -78,13 +115,13 @@ def test_valve_tables_are_separate():
 
 
 def test_monotone_in_error():
-    lut = Lut(synthetic_blob())
-    for p in (0, 7777, 25000, 54999):
-        last = 0
-        for e in range(0, 52000, 250):
-            t = lut.on_time_us(p, e)
-            assert t >= last
-            last = t
+    for lut in (Lut(synthetic_blob()), Lut(fine_blob())):
+        for p in (0, 7777, 25000, 54999):
+            last = 0
+            for e in range(0, 52000, 125):
+                t = lut.on_time_us(p, e)
+                assert t >= last
+                last = t
 
 
 def test_rejects_wrong_magic():
@@ -94,11 +131,12 @@ def test_rejects_wrong_magic():
 
 
 def test_rejects_unknown_major_version():
-    assert "major version 2" in str(raises(BlobError, parse, patched(synthetic_blob(), 4, "<B", 2)))
+    for major in (0, 3):
+        assert "major version %d" % major in str(raises(BlobError, parse, patched(synthetic_blob(), 4, "<B", major)))
 
 
 def test_accepts_newer_minor_version():
-    assert parse(patched(synthetic_blob(), 5, "<B", 7))[0]["version"] == (1, 7)
+    assert parse(patched(synthetic_blob(), 5, "<B", 7))[0]["version"] == (2, 7)
 
 
 def test_rejects_bad_crc():

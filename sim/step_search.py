@@ -125,7 +125,13 @@ def best_plans(steps, rmse, ss_rmse, signal, extra, ss_bound=None):
     if not fits:
         return None
     d, e, chosen = min(fits, key=lambda c: c[0])
-    return ((sse + d) / span) ** 0.5, ((ss + e) / ss_span) ** 0.5, list(chosen)
+    return _root(sse + d, span), _root(ss + e, ss_span), list(chosen)
+
+
+def _root(sq, span):
+    # The plans' changes were measured on the oracle's run; added to a run that already does
+    # better than the oracle on some step, a squared error can come out below 0: it is 0.
+    return (max(0.0, sq) / span) ** 0.5
 
 
 def least_ss(steps, rmse, ss_rmse, signal, extra, rmse_bound):
@@ -134,7 +140,7 @@ def least_ss(steps, rmse, ss_rmse, signal, extra, rmse_bound):
     span, ss_span = spans(signal)
     sse, ss = rmse ** 2 * span, ss_rmse ** 2 * ss_span
     fits = [c[1] for c in _choices(steps, extra) if c[0] <= rmse_bound ** 2 * span - sse + 1e-9]
-    return ((ss + min(fits)) / ss_span) ** 0.5 if fits else None
+    return _root(ss + min(fits), ss_span) if fits else None
 
 
 def describe_plans(chosen, signal):

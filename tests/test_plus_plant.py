@@ -157,6 +157,11 @@ def test_best_plans_picks_the_largest_gain_the_openings_and_the_ss_bound_allow()
     # the least SS error of the choices within an RMSE: squared error <= 12.5 takes C+E at best
     assert least_ss(steps, rmse, ss, sig, 1, (12.5 / 3) ** 0.5) == pytest.approx((1.25 / 1.5) ** 0.5)
     assert least_ss(steps, rmse, ss, sig, 1, (5 / 3) ** 0.5) is None
+    # The plans' changes were measured on the oracle's run: a run with less SS error than that
+    # would go below 0 (a complex root, which crashed the plus report); it stops at 0.
+    one = SimpleNamespace(duration_s=1.0, steps=[(0.0, 1.0, 10.0)], p0_kpa=5.0)
+    assert best_plans([[(-0.5, -1.0, 0)]], 1.0, 0.5, one, 0)[:2] == (0.5 ** 0.5, 0.0)
+    assert least_ss([[(-0.5, -1.0, 0)]], 1.0, 0.5, one, 0, 1.0) == 0.0
     m = len(SINGLE_SCALES)
     assert describe_plans([(0, m + 1), (1, m + 5), (2, 9)], sig) == \
         "5->10 kPa in two, at 0.2 / 0.25 s; 10->5 kPa in two, at 0.35 / 0.1 s; 5->8 kPa at 0.98x"

@@ -1,7 +1,8 @@
 # Integer lookup of the inverted tables: on-time from (pressure, pressure error).
 #
 # Bilinear interpolation over the (pressure, |error|) grid, in two stages (along pressure, then
-# along error); the pressure axis is uniform, the error axis uniform in each of its two segments.  Rounding rule: every stage rounds half up,
+# along error); the pressure axis is uniform, the error axis uniform in each of its two segments
+# (shared/blob.py).  Rounding rule: every stage rounds half up,
 #     lerp(a, b, f, d) = a + ((b - a) * f + d // 2) // d
 # so the result is within 1 table unit of exact bilinear interpolation.  The header limits
 # (|b - a| <= 65535, 0 <= f <= d <= 16383) keep each product below 2**30, the small-int range

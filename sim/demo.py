@@ -200,7 +200,8 @@ def dead_zone_section(results):
     if not missed:
         why = ("The table's dead zone (the smallest change its shortest pulse makes, measured below 20 ms) is "
                f"smaller than every step of the small-step signal, so it reaches all {len(sig.steps)}; what is left "
-               "is where its pulses land (the table's accuracy: its error axis is coarse where the valve opens partly).")
+               "is where its pulses land (the table's accuracy between the pressures and on-times the calibration "
+               "measured).")
     else:
         why = (f"The table's dead zone (the smallest change its shortest pulse makes) rules out {len(missed)} of the "
                f"small-step signal's {len(sig.steps)} steps ({', '.join(missed)} kPa): no pulse the table knows makes "

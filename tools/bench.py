@@ -301,7 +301,8 @@ def firmware_section():
     v = dict(line.split(" ", 1) for line in out.splitlines())
     return ["## Firmware on the MicroPython unix port (tools/bench_firmware.py)", "",
             "`MICROPYPATH=.:.frozen micropython tools/bench_firmware.py`: the firmware on a fake machine "
-            "(4 channels on I2C sensors), a real clock on this shared host.", "",
+            "(4 channels on I2C sensors, each with a table as large as a fast-plan calibration's: 45 x 61 per "
+            "valve, 11.0 KiB), a real clock on this shared host.", "",
             "| figure | value |", "|---|---|",
             f"| RAM after booting 4 channels with tables (gc.mem_alloc) | {int(v['ram_after_boot_bytes']) / 1024:.1f} KiB |",
             f"| cost per loop tick, 4 channels | {v['tick_us_4ch']} us |",

@@ -1,13 +1,13 @@
 # Firmware figures on whichever MicroPython runs this (the unix port here):
 #     MICROPYPATH=.:.frozen micropython tools/bench_firmware.py
-# RAM after booting 4 channels, cost per loop tick, loop-period jitter against the real clock,
+# RAM after booting 4 channels with tables as large as a fast-plan calibration's, cost per loop tick, loop-period jitter against the real clock,
 # and pulse-timing error (requested against actual on-time, median of 5) at a 1 ms tick.
 
 import gc
 import time
 
 from tests.core.fakes import FakeSerial, World, make_machine, remove_scratch, scratch_store, write_file
-from tests.core.fixtures import synthetic_blob
+from tests.core.fixtures import fast_plan_size_blob
 
 # Four channels need I2C sensors on an RP2040 (three ADC inputs): SSC I2C at 0x28..0x2B.
 CONFIG4 = """{"board": "pico", "limits": {"max_kpa": 102.0, "max_on_ms": 6000}, "channels": [
@@ -33,7 +33,7 @@ def main():
     world = World(p_pa=20000)
     store = scratch_store()
     write_file(store, "config.json", CONFIG4)
-    blob = synthetic_blob()
+    blob = fast_plan_size_blob()
     for k in range(4):
         write_file(store, "lut%d.bin" % k, blob)
     gc.collect()

@@ -42,6 +42,14 @@ def fine_blob():
     return build([infl, defl], UNIT_US, SETTLE_MS, "plant=synthetic")
 
 
+def fast_plan_size_blob():
+    # As large as a fast-plan table gets (host/invert.py): 45 pressures, 20 fine and 40 coarse errors.
+    n_e, dz = 61, synthetic_dz(45, 300)
+    infl = (CHARGE, 0, 1250, 0, 1375, 20000, synthetic_cells(45, n_e, 3), dz, 100, 20)
+    defl = (DISCHARGE, 0, 1250, 0, 1375, 20000, synthetic_cells(45, n_e, 1), dz, 100, 20)
+    return build([infl, defl], UNIT_US, SETTLE_MS, "plant=synthetic")
+
+
 def worst_case_blob():
     # Every limit the header allows at once: largest steps and unit, cells swinging 0..65535.
     cells = [0 if (i + j) % 2 else 65535 for i in range(4) for j in range(4)]

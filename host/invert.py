@@ -1,4 +1,4 @@
-"""Invert calibration samples into the two uniform tables of the LUT blob (paper Sec. III-B).
+"""Invert calibration samples into the two tables of the LUT blob (paper Sec. III-B).
 
 For each valve and on-time, the settled changes measured at scattered initial pressures are
 interpolated onto the uniform pressure rows that they bracket or lie close to (past the first
@@ -8,13 +8,13 @@ start pressure, where the change itself falls to zero with it); between such
 on-times a row is left to interpolate along on-time (the change moves fast with the start
 pressure, so copying a sample from kilopascals away is worse), and only past them does it take
 the nearest samples up to FAR_PA away.  Along each row, dP(t_on) is made monotone by
-isotonic regression (pool-adjacent-violators), then inverted onto the uniform error axis by
-linear interpolation.  The error axis is fine over the changes of the pulses shorter than the
-paper's 20 ms (where a valve that opens partly makes its change bend) and coarse beyond.  The change of the shortest on-time is the row's dead zone; errors below
-it keep the shortest on-time in the cells (the lookup returns 0 there).  Beyond the largest
-measured change the on-time is extrapolated along the last segment, up to the valve maximum;
-a row whose change stopped growing (vented to the floor) answers larger errors with the
-shortest on-time that gets there.
+isotonic regression (pool-adjacent-violators), then inverted onto the error axis by linear
+interpolation.  The error axis is fine over the changes of the pulses shorter than the paper's
+20 ms (where a valve that opens partly makes its change bend) and coarse beyond.  The change of
+the shortest on-time is the row's dead zone; errors below it keep the shortest on-time in the
+cells (the lookup returns 0 there).  Beyond the largest measured change the on-time is
+extrapolated along the last segment, up to the valve maximum; a row whose change stopped
+growing (vented to the floor) answers larger errors with the shortest on-time that gets there.
 """
 
 from dataclasses import dataclass

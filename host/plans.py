@@ -28,9 +28,9 @@ seeks' waits (a seek tries again where the wall gives back past its tolerance) a
 modelled (without them the estimate was 0.54 of the paper plan run on slow-wall-0.6).
 
 Below the paper's 20 ms the fast plan measures the valve as it is: it first finds, for each valve,
-the shortest whole-millisecond pulse that changes the settled pressure at all (bisection on the
-rig, from wherever the chain is), then adds short rungs from there (every millisecond over the
-first few, where a valve that opens partly makes its change rise fastest, and one between those
+the shortest pulse, to a quarter millisecond, that changes the settled pressure at all (bisection
+on the rig, from wherever the chain is), then adds short rungs from there (0.5, 1, 2 and 4 ms
+past it, where a valve that opens partly makes its change rise fastest, and one between those
 and 20 ms), measured at every third paper pressure. The table's dead zone is then the valve's
 true smallest change, not the 20 ms pulse's.
 """
@@ -67,8 +67,13 @@ RIG_TIME_RATIO = 11.5
 ESTIMATE_EVERY = 25  # samples between estimates (one takes ~0.1 s)
 SEEK_EVERY = 50  # each valve seeks back once in this many experiments: the paper plan's seeks measured
 SHORT_MOVE_PA = 100  # a settled change this large is the valve's (the sensor's noise is ~20 Pa rms)
-SHORT_STEP_US = 1000  # short on-times are whole ms: a search this fine takes a few experiments
-SHORT_RUNGS_MS = (0, 1, 2, 4)  # past the shortest pulse that moves the pressure
+# The shortest pulse that moves is searched to a quarter millisecond: a board times its pulses in
+# hardware to the microsecond, and a valve can go from no change to kilopascals within 1 ms
+# (zoo:15's charge: nothing at 3 ms, 4.3 kPa at 4 ms, so a 4.3 kPa dead zone; 0.25 kPa with this).
+# Two more experiments a valve than whole ms; the simulated valve resolves a pulse's end to its
+# integration step, 0.2-0.3 ms, so a finer search would find nothing there.
+SHORT_STEP_US = 250
+SHORT_RUNGS_US = (0, 500, 1000, 2000, 4000)  # past the shortest pulse that moves the pressure
 SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::3]  # 0, 10, 25, 40, 55 kPa
 
 
@@ -172,7 +177,7 @@ class FastPlan:
 
     # -- derived state, recomputed from the samples every time -------------------------------
     def _shortest(self, samples, valve):
-        """(found, on_us): the shortest whole-ms pulse below the base that moves the settled
+        """(found, on_us): the shortest pulse (to SHORT_STEP_US) below the base that moves the settled
         pressure, or (False, the next on-time to try): bisection over the samples so far."""
         moved = {}
         for s in _own(samples, valve):
@@ -188,8 +193,8 @@ class FastPlan:
         found, t = self._shortest(samples, valve)
         if not found:
             return []
-        rungs = sorted({t + k * SHORT_STEP_US for k in SHORT_RUNGS_MS}
-                       | {int(round(math.sqrt((t + SHORT_RUNGS_MS[-1] * SHORT_STEP_US) * self.base[0]), -3))})
+        rungs = sorted({t + k for k in SHORT_RUNGS_US}
+                       | {int(round(math.sqrt((t + SHORT_RUNGS_US[-1]) * self.base[0]), -3))})
         return [r for r in rungs if r < self.base[0]]
 
     def _ladder(self, samples, valve):

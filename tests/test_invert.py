@@ -5,8 +5,8 @@ import math
 import numpy as np
 
 from host.invert import E_AXIS, FINE_STEPS, SECANT_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
-from host.plans import (ESTIMATE_EVERY, PAPER_PRESSURES_PA, RIG_TIME_RATIO, SEEK_EVERY, SHORT_MOVE_PA, FastPlan,
-                        PaperPlan)
+from host.plans import (ESTIMATE_EVERY, PAPER_PRESSURES_PA, RIG_TIME_RATIO, SEEK_EVERY, SHORT_MOVE_PA,
+                        SHORT_RUNGS_US, SHORT_STEP_US, FastPlan, PaperPlan)
 from host.rig import Sample
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -114,6 +114,28 @@ def test_a_fast_plan_stops_at_its_share_of_the_paper_plans_rig_time_estimated_as
         assert all(s.target_pa == prev.p_before_pa and s.on_us == prev.on_us
                    for prev, s in zip(samples, samples[1:]) if s in seeks)
         assert len(samples) // SEEK_EVERY - 1 <= len(seeks) <= len(samples) // SEEK_EVERY, (valve, len(seeks))
+
+
+class OpeningToyRig(ToyRig):
+    """The toy behind a valve that passes nothing below 3.3 ms and then opens at once (zoo:15's
+    charge went from nothing at 3 ms to 4.3 kPa at 4 ms)."""
+
+    def experiment(self, valve, on_us, target_pa=None):
+        s = super().experiment(valve, 0 if on_us < 3300 else on_us + 150000, target_pa)
+        s.on_us = on_us
+        return s
+
+
+def test_a_fast_plan_finds_the_shortest_pulse_that_moves_to_a_quarter_millisecond():
+    plan, rig, samples = FastPlan(900000, budget=300, time_ratio=None), OpeningToyRig(), []
+    while (req := plan.next_request(samples)) is not None:
+        samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
+    for valve in (CHARGE, DISCHARGE):
+        found, t = plan._shortest(samples, valve)
+        assert found and 3300 <= t < 3300 + SHORT_STEP_US, (valve, t)
+        rungs = plan._short_rungs(samples, valve)
+        assert rungs[:len(SHORT_RUNGS_US)] == [t + k for k in SHORT_RUNGS_US]
+        assert all(r < 20000 for r in rungs)
 
 
 def test_a_fast_plan_cut_short_leaves_only_cells_between_the_paper_pressures():

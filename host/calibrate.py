@@ -111,6 +111,11 @@ def main(argv=None):
     args = parse_args(argv)
     out = Path(args.out)
     raw = Path(args.raw) if args.raw else out.with_suffix(".csv")
+    for path in (out, raw):  # before the sweep, not after it: its samples must have a place to go
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            die(f"{path}: cannot make its directory ({e.strerror})")
     rig = make_rig(args)
     info = rig.info()
     orifice = info.get("orifice_mm") or (None if args.plant else args.orifice)

@@ -26,7 +26,7 @@ def predicted_dp(lut, p_pa, valve, on_us, e_max=60000):
     return sign * hi
 
 
-SHORT_US = 20000  # the paper's shortest on-time; below it, whole ms (what a 1 ms loop realizes)
+SHORT_US = 20000  # the paper's shortest on-time; below it the valve opens partly
 
 
 def run(rig, lut, n, seed=0, t_min_us=SHORT_US, progress=None, t_max_us=None, short_share=0.25):
@@ -36,8 +36,10 @@ def run(rig, lut, n, seed=0, t_min_us=SHORT_US, progress=None, t_max_us=None, sh
 
     On-times are uniform from t_min_us to what the table says reaches 55 kPa up or 90 % of the
     way down, capped at t_max_us when given (to compare tables on a common range).  A share of
-    them (short_share) are whole-ms pulses shorter than that, from the shortest the table knows
-    at that pressure: the valve's partial openings, where the change rises fastest."""
+    them (short_share) are shorter than that, from the shortest the table knows at that pressure:
+    the valve's partial openings, where the change rises fastest.  They are timed to the
+    microsecond, as a board's hardware timer ends them, so they fall between the calibration's
+    on-times as a controller's do."""
     rng = random.Random(seed)
     out = []
     rig_s = 0.0
@@ -54,10 +56,9 @@ def run(rig, lut, n, seed=0, t_min_us=SHORT_US, progress=None, t_max_us=None, sh
         if rng.random() < short_share:
             sign = 1 if valve == CHARGE else -1
             shortest = lut.on_time_us(int(p0), sign * max(1, lut.resolution_pa(int(p0), sign)))
-            ms = -(-shortest // 1000)
-            if not 0 < ms < t_min_us // 1000:
+            if not 0 < shortest < t_min_us:
                 continue
-            on_us = 1000 * rng.randint(ms, t_min_us // 1000 - 1)
+            on_us = rng.randint(shortest, t_min_us - 1)
         s = rig.experiment(valve, on_us, int(p0))
         rig_s += s.rig_ms / 1000.0
         out += judge(lut, [s])

@@ -30,9 +30,11 @@ modelled (without them the estimate was 0.54 of the paper plan run on slow-wall-
 Below the paper's 20 ms the fast plan measures the valve as it is: it first finds, for each valve,
 the shortest pulse, to a quarter millisecond, that changes the settled pressure at all (bisection
 on the rig, from wherever the chain is), then adds short rungs from there (0.5, 1, 2 and 4 ms
-past it, where a valve that opens partly makes its change rise fastest, and one between those
-and 20 ms), measured at every third paper pressure. The table's dead zone is then the valve's
-true smallest change, not the 20 ms pulse's.
+past it, where a valve that opens partly makes its change rise fastest, one between those and
+20 ms, and up to two midpoints where neighbouring short rungs' changes differ by more than the
+ladder's gap: zoo:15's charge goes from 0.2 kPa at 3.75 ms to 5 kPa at 4.25), measured at every
+third paper pressure. The table's dead zone is then the valve's true smallest change, not the
+20 ms pulse's.
 """
 
 import math
@@ -75,6 +77,7 @@ SHORT_MOVE_PA = 100  # a settled change this large is the valve's (the sensor's 
 SHORT_STEP_US = 250
 SHORT_RUNGS_US = (0, 500, 1000, 2000, 4000)  # past the shortest pulse that moves the pressure
 SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::3]  # 0, 10, 25, 40, 55 kPa
+SHORT_REFINE = 2  # at most this many midpoints between short rungs whose changes differ by > gap_pa
 
 
 @dataclass(frozen=True)
@@ -190,12 +193,27 @@ class FastPlan:
         return False, (lo + hi) // 2 // SHORT_STEP_US * SHORT_STEP_US
 
     def _short_rungs(self, samples, valve):
+        """The rungs below the base: the shortest pulse that moves, rungs past it, and midpoints
+        where the change between neighbouring short rungs jumps most (a valve can go from a
+        fraction of a kilopascal to kilopascals within half a millisecond as it opens)."""
         found, t = self._shortest(samples, valve)
         if not found:
             return []
         rungs = sorted({t + k for k in SHORT_RUNGS_US}
                        | {int(round(math.sqrt((t + SHORT_RUNGS_US[-1]) * self.base[0]), -3))})
-        return [r for r in rungs if r < self.base[0]]
+        rungs = [r for r in rungs if r < self.base[0]]
+        own = [s for s in _own(samples, valve) if s.on_us < self.base[0]]
+        for _ in range(SHORT_REFINE):
+            gaps = []
+            for at in SHORT_PRESSURES_PA:
+                dps = [_nearest_dp(own, r, at, 1250) for r in rungs]
+                gaps += [(abs(dps[i + 1] - dps[i]), i) for i in range(len(rungs) - 1)
+                         if dps[i] is not None and dps[i + 1] is not None and rungs[i + 1] - rungs[i] >= 2 * SHORT_STEP_US]
+            if not gaps or max(gaps)[0] <= self.gap_pa:
+                break
+            i = max(gaps)[1]
+            rungs.insert(i + 1, (rungs[i] + rungs[i + 1]) // 2 // SHORT_STEP_US * SHORT_STEP_US)
+        return rungs
 
     def _ladder(self, samples, valve):
         """On-times for a valve: the reach (below), plus midpoints where dP jumps most.

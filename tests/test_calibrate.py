@@ -114,8 +114,8 @@ def test_blob_round_trip_wasm_port(fast_0_9):
 
 
 def test_resume_after_kill_gives_the_same_table(tmp_path):
-    full = calibrate("--sim", "--orifice", "0.6", "--out", tmp_path / "full.bin", "--holdout", "0", "--quiet")
-    assert full.returncode == 0, full.stderr
+    full = calibrate("--sim", "--orifice", "0.6", "--out", tmp_path / "new" / "full.bin", "--holdout", "0", "--quiet")
+    assert full.returncode == 0, full.stderr  # its directory is made
     raw = tmp_path / "cut.csv"
     proc = subprocess.Popen(CAL + ["--sim", "--orifice", "0.6", "--out", str(tmp_path / "cut.bin"), "--raw", str(raw),
                                    "--holdout", "0", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -127,17 +127,17 @@ def test_resume_after_kill_gives_the_same_table(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = len(read(raw)[1])
-    assert 0 < done < len(read(tmp_path / "full.csv")[1])
+    assert 0 < done < len(read(tmp_path / "new" / "full.csv")[1])
     r = calibrate("--sim", "--orifice", "0.6", "--out", tmp_path / "cut.bin", "--raw", raw, "--resume",
                   "--holdout", "0", "--quiet", "--json")
     assert r.returncode == 0, r.stderr
-    _, a_infl, a_defl = parse((tmp_path / "full.bin").read_bytes())
+    _, a_infl, a_defl = parse((tmp_path / "new" / "full.bin").read_bytes())
     _, b_infl, b_defl = parse((tmp_path / "cut.bin").read_bytes())
     for a, b in ((a_infl, b_infl), (a_defl, b_defl)):
         assert [a.cell(i, j) for i in range(a.np) for j in range(a.ne)] == \
                [b.cell(i, j) for i in range(b.np) for j in range(b.ne)]
         assert [a.dead_zone(i) for i in range(a.np)] == [b.dead_zone(i) for i in range(b.np)]
-    assert read(raw)[1] == read(tmp_path / "full.csv")[1]
+    assert read(raw)[1] == read(tmp_path / "new" / "full.csv")[1]
 
 
 class TwoChamberPlant:
@@ -188,6 +188,13 @@ def test_refuses_to_overwrite_raw_without_resume(tmp_path):
     r = calibrate("--sim", "--out", tmp_path / "lut.bin", "--quiet")
     one_line_failure(r, "exists", "--resume")
     assert raw.read_text() == "precious\n"
+
+
+def test_an_out_path_under_a_file_fails_before_the_sweep(tmp_path):
+    (tmp_path / "tables").write_text("precious\n")
+    r = calibrate("--sim", "--out", tmp_path / "tables" / "lut.bin", "--quiet")
+    one_line_failure(r, "tables/lut.bin", "cannot make its directory")
+    assert (tmp_path / "tables").read_text() == "precious\n"
 
 
 @pytest.mark.parametrize("content,needle", [

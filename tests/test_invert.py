@@ -6,7 +6,7 @@ import numpy as np
 
 from host.invert import E_AXIS, FINE_STEPS, SECANT_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
 from host.plans import (ESTIMATE_EVERY, PAPER_PRESSURES_PA, RIG_TIME_RATIO, SEEK_EVERY, SHORT_MOVE_PA,
-                        SHORT_RUNGS_US, SHORT_STEP_US, FastPlan, PaperPlan)
+                        SHORT_REFINE, SHORT_RUNGS_US, SHORT_STEP_US, FastPlan, PaperPlan)
 from host.rig import Sample
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -136,6 +136,32 @@ def test_a_fast_plan_finds_the_shortest_pulse_that_moves_to_a_quarter_millisecon
         rungs = plan._short_rungs(samples, valve)
         assert rungs[:len(SHORT_RUNGS_US)] == [t + k for k in SHORT_RUNGS_US]
         assert all(r < 20000 for r in rungs)
+
+
+class SnappingToyRig(ToyRig):
+    """The toy behind a valve that passes a little from 3.3 ms and snaps open at 3.8 ms: its
+    change jumps kilopascals within half a millisecond (zoo:15's charge: 0.2 kPa at 3.75 ms,
+    5 kPa at 4.25)."""
+
+    def experiment(self, valve, on_us, target_pa=None):
+        raw = 0 if on_us < 3300 else 3 * on_us if on_us < 3800 else on_us + 150000
+        s = super().experiment(valve, raw, target_pa)
+        s.on_us = on_us
+        return s
+
+
+def test_a_fast_plan_adds_a_short_rung_where_the_valve_snaps_open():
+    plan, rig, samples = FastPlan(900000, budget=400, time_ratio=None), SnappingToyRig(), []
+    while (req := plan.next_request(samples)) is not None:
+        samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
+    found, t = plan._shortest(samples, CHARGE)
+    assert found and 3300 <= t < 3300 + SHORT_STEP_US, t
+    rungs = plan._short_rungs(samples, CHARGE)
+    assert t + SHORT_STEP_US in rungs  # the midpoint of t (0.3 kPa) and t + 0.5 ms (5 kPa)
+    assert len(rungs) <= len(SHORT_RUNGS_US) + 1 + SHORT_REFINE
+    assert all(r % SHORT_STEP_US == 0 for r in rungs), rungs
+    measured = {s.on_us for s in samples if s.valve == CHARGE}
+    assert set(rungs) <= measured  # the plan measured every rung it ended with
 
 
 def test_a_fast_plan_cut_short_leaves_only_cells_between_the_paper_pressures():

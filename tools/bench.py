@@ -252,8 +252,8 @@ def zoo_plans_section(holdout=200):
     lines = ["## The fast plan across the zoo (host/calibrate.py --sim --plant P)", "",
              f"Command: `python host/calibrate.py --sim --plant P --plan fast --holdout {holdout} --seed 7 --json`, "
              "and `--plan paper` for its rig time, on every plant of the zoo section. Held-out: "
-             f"{holdout} random pulses over the fast table's own range, a quarter of them whole-ms pulses "
-             "shorter than 20 ms (host/holdout.py). Goals: median <= 0.3 kPa, p95 <= 1 kPa, >= 10x less rig "
+             f"{holdout} random pulses over the fast table's own range, a quarter of them pulses "
+             "shorter than 20 ms timed to the microsecond (host/holdout.py). Goals: median <= 0.3 kPa, p95 <= 1 kPa, >= 10x less rig "
              f"time than the paper plan. The fast plan stops at {FAST_BUDGET} experiments, or at 1/{RIG_TIME_RATIO:g} of the rig time "
              "it estimates the paper's grid would take on the plant (host/plans.py). Its ladder reaches past the "
              "paper's nominal valve maximum for the orifice where the plant needs longer pulses to cover the "

@@ -208,7 +208,8 @@ class FastPlan:
             for at in SHORT_PRESSURES_PA:
                 dps = [_nearest_dp(own, r, at, 1250) for r in rungs]
                 gaps += [(abs(dps[i + 1] - dps[i]), i) for i in range(len(rungs) - 1)
-                         if dps[i] is not None and dps[i + 1] is not None and rungs[i + 1] - rungs[i] >= 2 * SHORT_STEP_US]
+                         if dps[i] is not None and dps[i + 1] is not None
+                         and rungs[i + 1] - rungs[i] >= 2 * SHORT_STEP_US]  # a midpoint on the search's grid
             if not gaps or max(gaps)[0] <= self.gap_pa:
                 break
             i = max(gaps)[1]

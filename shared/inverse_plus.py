@@ -1,4 +1,4 @@
-# inverse-plus: the paper's inverse controller with five refinements, each one bit of `opts`
+# inverse-plus: the paper's inverse controller with six refinements, each one bit of `opts`
 # so that its effect can be measured alone (the ablation in BENCHMARKS.md).  DEFAULT turns
 # TRACK and ECONOMY on only where the calibration saw a wall that lags the gas (AUTO, below):
 # across the zoo they help there, and elsewhere TRACK makes see-saws on fast valves and
@@ -40,6 +40,13 @@
 #             pulse's overshoot opens only for an error over twice the resolution; inside the
 #             dead zone nothing opens, except on a step whose error is within an eighth of the
 #             dead zone's edge (the shortest pulse lands that close).
+#   AIM       a reference that moves while a table pulse runs re-times that pulse: the table's
+#             on-time from the reading the pulse started at to the reference as it is now (the
+#             table's own question), not a new pulse from a reading the valve has not yet moved.
+#             On a chirp the paper's controller restarted a full pulse on every tick's change,
+#             and the valve's delay made each run on past the reference (paper-0.9, zoo:chirp:1:
+#             1.39 kPa RMSE and 2062 openings, with AIM 0.15 kPa and 607).  Where the new end
+#             has passed, or the reference went behind the start, the step fires as before.
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
 # (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs
@@ -61,11 +68,12 @@ TRACK = const(2)
 ADAPT = const(4)
 SUPPLY = const(8)
 ECONOMY = const(16)
-ALL = const(31)
+AIM = const(64)
+ALL = const(95)
 AUTO = const(32)  # TRACK and ECONOMY too, if the table's calibration saw a lagging wall
-DEFAULT = const(45)  # RESIDUAL | ADAPT | SUPPLY | AUTO: what helps across the zoo (docs/controllers.md)
+DEFAULT = const(109)  # RESIDUAL | ADAPT | SUPPLY | AIM | AUTO: what helps across the zoo (docs/controllers.md)
 OPTION_NAMES = (("residual", RESIDUAL), ("track", TRACK), ("adapt", ADAPT), ("supply", SUPPLY),
-                ("economy", ECONOMY))
+                ("economy", ECONOMY), ("aim", AIM))
 
 
 def parse_opts(text):
@@ -698,6 +706,8 @@ class InversePlus(Windowed):
         self.last_valve = 0
         self.next_decision = ticks_add(now_us, self.period_us)
         was = self.timer.state == PULSE
+        if was and self.opts & AIM and self._aim(now_us, p_pa, ref_pa):
+            return
         if was:
             self.clean = False  # cut short: no observation
         # The old pulse no longer fits the new reference: let it relax (the paper's controller
@@ -705,6 +715,31 @@ class InversePlus(Windowed):
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
         if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or relaxing):
             self._close_now(now_us, p_pa)
+
+    def _aim(self, now_us, p_pa, ref_pa):
+        # AIM (see the header): re-time the table pulse under way for the reference as it is now,
+        # from the reading it started at, unless the reading, run on to a close now, is there
+        # already (the table's pulse runs long here): then close.  False where no table pulse
+        # runs, the new aim lies behind its start or inside the dead zone from there, its time
+        # has run, or the reading itself is past the reference.
+        t = self.timer
+        err = ref_pa - self.start_pa
+        charge = t.valve == CHARGE
+        if not self.watch_back or err == 0 or (err > 0) != charge:
+            return False  # watch_back: a table pulse runs, not one of TRACK's
+        self.clean = False  # its change will not be that of the on-time it was fired with
+        run = self._at_close(p_pa)
+        if run >= ref_pa if charge else run <= ref_pa:
+            if p_pa >= ref_pa if charge else p_pa <= ref_pa:
+                return False  # past it already: the step fires from the reading, as inverse's does
+            self._close_now(now_us, p_pa)
+            return True
+        on_us = self.lut.on_time_us(self.start_pa, err)
+        if on_us <= 0 or not t.retime(now_us, self._scaled(t.valve, on_us, self.start_pa, err)):
+            return False
+        self.last_valve = t.valve
+        self._cut(t.valve, ref_pa)
+        return True
 
     def _slope(self, ref_pa):
         # Every decision period: the reference's slope and acceleration, a turn ahead, and

@@ -42,6 +42,20 @@ class PulseTimer:
             self.hw(valve, on_us)
         return on_us
 
+    def retime(self, now_us, on_us):
+        # The pulse under way lasts on_us from its start instead (capped), and the hardware
+        # timer is re-armed for what is left.  False, and nothing changes, past that end.
+        if on_us > self.max_on_us:
+            on_us = self.max_on_us
+        left = on_us - ticks_diff(now_us, self.started)
+        if self.state != PULSE or left <= 0:
+            return False
+        self.on_us = on_us
+        self.deadline = ticks_add(self.started, on_us)
+        if self.hw is not None:
+            self.hw(self.valve, left)
+        return True
+
     def abort(self):
         self.state = IDLE
         self.valve = 0

@@ -6,8 +6,9 @@ from shared.adapt import NONMONO, OUTSIDE, Adapter
 from shared.blob import reseal
 from shared.compat import ticks_add
 from shared.controllers import config, make
-from shared.inverse_plus import ADAPT, ALL, AUTO, DEFAULT, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
+from shared.inverse_plus import ADAPT, AIM, ALL, AUTO, DEFAULT, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
 from shared.lut import Lut
+from shared.pulse import PULSE
 from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
 from shared.valves import CHARGE, DISCHARGE
@@ -592,16 +593,59 @@ def test_the_default_turns_track_and_economy_on_only_for_a_table_that_saw_a_lagg
     def table(meta):
         return Lut(bytearray(synthetic_blob(meta=meta)))
 
-    for meta, want in (("overshoot_pct=151", RESIDUAL | ADAPT | SUPPLY | TRACK | ECONOMY),
-                       ("overshoot_pct=69", RESIDUAL | ADAPT | SUPPLY), ("", RESIDUAL | ADAPT | SUPPLY),
-                       ("overshoot_pct=lots", RESIDUAL | ADAPT | SUPPLY)):
+    for meta, want in (("overshoot_pct=151", RESIDUAL | ADAPT | SUPPLY | AIM | TRACK | ECONOMY),
+                       ("overshoot_pct=69", RESIDUAL | ADAPT | SUPPLY | AIM), ("", RESIDUAL | ADAPT | SUPPLY | AIM),
+                       ("overshoot_pct=lots", RESIDUAL | ADAPT | SUPPLY | AIM)):
         assert make("inverse-plus", config({"plus_opts": DEFAULT}), table(meta)).opts == want, meta
     assert make("inverse-plus", config({"plus_opts": RESIDUAL}), table("overshoot_pct=151")).opts == RESIDUAL
 
 
+def test_aim_re_times_the_pulse_under_way_for_a_moving_reference():
+    # The reference moves on while a charge runs: AIM keeps the pulse and gives it the table's
+    # on-time from the reading it started at to the new reference; without AIM a new pulse
+    # starts from the reading, which the valve has not moved yet.
+    for opts in (RESIDUAL | AIM, RESIDUAL):
+        ctl, told = plus(opts), []
+        ctl.timer.hw = lambda valve, on_us: told.append((valve, on_us))
+        lut = ctl.lut
+        assert ctl.update(0, 20000, 22000) == CHARGE
+        assert ctl.update(1000, 20000, 23000) == CHARGE
+        if opts & AIM:
+            t = lut.on_time_us(20000, 3000)
+            assert ctl.timer.started == 0 and ctl.timer.on_us == t
+            assert told == [(CHARGE, lut.on_time_us(20000, 2000)), (CHARGE, t - 1000)]
+        else:
+            assert ctl.timer.started == 1000 and len(told) == 2
+        # The reference falls behind where the pulse started: no aim; the charge ends.
+        assert ctl.update(2000, 20100, 19000) != CHARGE
+
+
+def test_aim_allocates_nothing_while_it_re_times_pulses():
+    ctl = plus(RESIDUAL | ADAPT | SUPPLY | AIM)
+    plant = RelaxingPlant(20000, 90)
+
+    def loop():
+        now = ticks_add(0, -3000000)
+        aimed = 0
+        started = on_us = -1
+        for k in range(12000):
+            ref = 20000 + 3000 * ((k // 4000) % 2) + (k % 4000) * (1 if (k // 2000) % 2 else -1)  # ramps, steps
+            plant.step(ctl.update(now, plant.p, ref))
+            t = ctl.timer
+            if t.state == PULSE and t.started == started and t.on_us != on_us:
+                aimed += 1
+            started = t.started
+            on_us = t.on_us
+            now = ticks_add(now, TICK)
+        return aimed
+
+    ctl.update(0, plant.p, 20000)
+    assert locked(loop) > 0  # pulses were re-timed, in the lock
+
+
 def test_plus_opts_by_name_and_their_errors():
     assert parse_opts("all") == ALL and parse_opts("none") == 0
-    assert parse_opts("") == parse_opts("default") == DEFAULT == RESIDUAL | ADAPT | SUPPLY | AUTO
+    assert parse_opts("") == parse_opts("default") == DEFAULT == RESIDUAL | ADAPT | SUPPLY | AIM | AUTO
     assert parse_opts("track,economy") == TRACK | ECONOMY and parse_opts("-adapt") == ALL & ~ADAPT
     for bad in ("fast", "track,-adapt", "track,"):
         try:

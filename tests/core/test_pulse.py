@@ -69,6 +69,22 @@ def test_hard_cap():
     assert open_ticks(timer, 0, 100) == 30
 
 
+def test_retime_moves_the_end_of_the_pulse_under_way_and_rearms_the_hardware_timer():
+    timer, told = PulseTimer(30000), []
+    timer.hw = lambda valve, on_us: told.append((valve, on_us))
+    start = ticks_add(0, -2500)  # across the tick wrap
+    timer.start(start, CHARGE, 5000, 0)
+    assert timer.retime(ticks_add(start, 2000), 9000)  # longer: 7 ms left
+    assert timer.retime(ticks_add(start, 3000), 6000)  # shorter, not yet past: 3 ms left
+    assert told == [(CHARGE, 5000), (CHARGE, 7000), (CHARGE, 3000)]
+    assert timer.on_us == 6000 and open_ticks(timer, start, 20) == 6
+    assert not timer.retime(ticks_add(start, 7000), 9000)  # no pulse under way
+    timer.start(start, DISCHARGE, 5000, 0)
+    assert not timer.retime(ticks_add(start, 4000), 4000)  # its new end has passed: unchanged
+    assert timer.retime(ticks_add(start, 1000), 10 ** 6) and timer.on_us == 30000  # the hard cap
+    assert len(told) == 5 and told[-1] == (DISCHARGE, 29000)
+
+
 def test_rejects_bad_commands():
     timer = PulseTimer(10 ** 6)
     assert timer.start(0, 3, 1000, 0) == 0 and timer.update(0) == 0

@@ -42,11 +42,13 @@
 #             dead zone's edge (the shortest pulse lands that close).
 #   AIM       a reference that moves while a table pulse runs re-times that pulse: the table's
 #             on-time from the reading the pulse started at to the reference as it is now (the
-#             table's own question), not a new pulse from a reading the valve has not yet moved.
-#             On a chirp the paper's controller restarted a full pulse on every tick's change,
-#             and the valve's delay made each run on past the reference (paper-0.9, zoo:chirp:1:
-#             1.39 kPa RMSE and 2062 openings, with AIM 0.15 kPa and 607).  Where the new end
-#             has passed, or the reference went behind the start, the step fires as before.
+#             table's own question), not a new pulse from a reading the valve has not yet moved;
+#             or it closes the pulse once the reading, run on to the close, is there (a table
+#             that runs long).  On a chirp the paper's controller restarted a full pulse on every
+#             tick's change, and the valve's delay made each run on past the reference
+#             (paper-0.9, zoo:chirp:1: 1.39 kPa RMSE and 2062 openings, with AIM 0.15 kPa and
+#             555).  Where the new end has passed, the reference went behind the start, or the
+#             reading is past it, the step fires as before.
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
 # (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs

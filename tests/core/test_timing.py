@@ -113,3 +113,26 @@ def test_without_timers_the_loop_ends_them():
     rig.loop(50)
     errors = [held_us(rig, on_us) - on_us for on_us in (20000, 37000, 100000, 250000)]
     assert max(abs(e) for e in errors) > 100, errors  # the test above measures something
+
+
+def test_a_pulse_re_timed_by_aim_ends_on_its_timer_at_its_new_length():
+    # inverse-plus (aim is in its default): the reference moves on while its charge runs, the
+    # pulse is re-timed and its alarm set again for what is left; the pin goes high once and
+    # low once, at the table's on-time from the reading it started at to the new reference.
+    from shared.lut import Lut
+    rig = Rig(timers=True)
+    rig.serial.send("CTRL 0 inverse-plus\n")
+    rig.serial.send("SET 0 20000\n")
+    rig.loop(50)
+    lut = Lut(synthetic_blob())
+    del rig.edges[:]
+    rig.serial.send("SET 0 22000\n")
+    rig.loop(3)
+    rig.serial.send("SET 0 23000\n")
+    rig.loop(lut.on_time_us(20000, 3000) // 1000 + 20)
+    ups = [t for t, n, v in rig.edges if n == 2 and v]
+    downs = [t for t, n, v in rig.edges if n == 2 and not v]
+    assert len(ups) == 1 and len(downs) == 1, rig.edges
+    held = downs[0] - ups[0]
+    assert lut.on_time_us(20000, 2000) < lut.on_time_us(20000, 3000)
+    assert -100 <= held - lut.on_time_us(20000, 3000) <= 100, held

@@ -43,8 +43,9 @@
 #   AIM       a reference that moves while a table pulse runs re-times that pulse: the table's
 #             on-time from the reading the pulse started at to the reference as it is now (the
 #             table's own question), not a new pulse from a reading the valve has not yet moved;
-#             or it closes the pulse once the reading, run on to the close, is there (a table
-#             that runs long).  On a chirp the paper's controller restarted a full pulse on every
+#             or it closes the pulse once the reading, run on to the close, is there, allowing
+#             for the calibration's overshoot, by which a reading runs ahead of its settled end
+#             (the blob's overshoot_pct; a table that runs long).  On a chirp the paper's controller restarted a full pulse on every
 #             tick's change, and the valve's delay made each run on past the reference
 #             (paper-0.9, zoo:chirp:1: 1.39 kPa RMSE and 2062 openings, with AIM 0.15 kPa and
 #             555).  Where the new end has passed, the reference went behind the start, or the
@@ -118,6 +119,7 @@ JUMP_PA = const(500)  # a reference change this large within one tick is a step
 # whose pressure runs ahead of a wall that lags by seconds.  Past the change itself, a reading
 # misleads table pulses, and TRACK's feedback on the pressure follows better (AUTO).
 _LAGGING_PCT = const(100)
+_OVER_MAX_PCT = const(1000)  # an overshoot_pct this large is no measurement (and err * it stays < 2**30)
 _BLOCK = const(50)  # settle detection: means over blocks of this many samples ...
 _QUIET_PA_S = const(150)  # ... that differ by less than this slope, _QUIET_BLOCKS times in a row,
 _QUIET_BLOCKS = const(4)  # mean "settled" (a turning point of the relaxation is quiet only briefly)
@@ -164,8 +166,10 @@ class InversePlus(Windowed):
         self.lut = lut
         self.safety = safety
         meta = meta_dict(lut.header["meta"])
+        over = _meta_int(meta, "overshoot_pct")
+        self.over_pct = over if 0 < over < _OVER_MAX_PCT else 0  # AIM: the reading's lead on the settled end
         if opts & AUTO:
-            opts = opts & ~AUTO | (TRACK | ECONOMY if _meta_int(meta, "overshoot_pct") >= _LAGGING_PCT else 0)
+            opts = opts & ~AUTO | (TRACK | ECONOMY if over >= _LAGGING_PCT else 0)
         self.opts = opts
         self.period_us = period_us
         self.open_lag_ms = open_lag_us // 1000
@@ -730,9 +734,12 @@ class InversePlus(Windowed):
         if not self.watch_back or err == 0 or (err > 0) != charge:
             return False  # watch_back: a table pulse runs, not one of TRACK's
         self.clean = False  # its change will not be that of the on-time it was fired with
+        # The reading runs ahead of where the pulse settles, by up to the calibration's overshoot
+        # (a peak past the settled end, in % of the change): only past that is it there.
+        there = ref_pa + err * self.over_pct // 100
         run = self._at_close(p_pa)
-        if run >= ref_pa if charge else run <= ref_pa:
-            if p_pa >= ref_pa if charge else p_pa <= ref_pa:
+        if run >= there if charge else run <= there:
+            if p_pa >= there if charge else p_pa <= there:
                 return False  # past it already: the step fires from the reading, as inverse's does
             self._close_now(now_us, p_pa)
             return True

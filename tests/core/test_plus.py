@@ -620,6 +620,18 @@ def test_aim_re_times_the_pulse_under_way_for_a_moving_reference():
         assert ctl.update(2000, 20100, 19000) != CHARGE
 
 
+def test_aim_allows_for_the_reading_running_ahead_by_the_calibrations_overshoot():
+    # A reading past the reference, but by less than the calibration's overshoot (the blob's
+    # overshoot_pct) of the change so far, is the wall's transient: the charge goes on, re-timed.
+    # With no overshoot measured, the same reading is past the reference: the charge ends.
+    for meta, goes_on in (("overshoot_pct=50", True), ("", False)):
+        ctl = plus(RESIDUAL | AIM, synthetic_blob(meta=meta))
+        assert ctl.update(0, 20000, 24000) == CHARGE
+        assert (ctl.update(1000, 24200, 24100) == CHARGE) == goes_on, meta
+        if goes_on:
+            assert ctl.timer.started == 0 and ctl.timer.on_us == ctl.lut.on_time_us(20000, 4100)
+
+
 def test_aim_allocates_nothing_while_it_re_times_pulses():
     ctl = plus(RESIDUAL | ADAPT | SUPPLY | AIM)
     plant = RelaxingPlant(20000, 90)

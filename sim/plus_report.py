@@ -263,7 +263,9 @@ def report(out, seeds=()):
              f"hysteresis' RMSE takes {need} ({need / n_orc[o]:.1f}x the oracle's)." if need else
              f"even {n_orc[o] + ANY_EXTRA} openings leave {least[o][-1]:.2f} kPa, above hysteresis'."))
         figures.update({k + tag: v for k, v in (
-            ("n_p_ls", p["switches"]), ("extra", extra), ("ssb", ss_bound), ("best", best), ("bss", bss), ("plan", describe_plans(chosen, large)),
+            ("n_p_ls", p["switches"]), ("extra", extra), ("ssb", ss_bound), ("bss", bss),
+            ("best", f"{best:.2f} kPa" if best < float("inf") else "out of reach (no plan searched keeps it)"),
+            ("plan", f"; the plan: {describe_plans(chosen, large)}" if best < float("inf") else ""),
             ("free", free), ("fss", fss), ("hy", h["rmse_kpa"]), ("n_hy", h["switches"]),
             ("verdict", "so the goals conflict" if best > h["rmse_kpa"] else "so the goals need not conflict"),
             ("fverdict", "above hysteresis' error: no such plan meets the goal, whatever its SS error"
@@ -295,11 +297,11 @@ and the misses are misses (the zoo issue judges inverse-plus across plants: BENC
   {n_p_ls6} times at 0.6 mm and {n_p_ls9} at 0.9 mm, which leaves {extra6} and
   {extra9} openings for other plans (the oracle opens once a step). Searched on the plant (per step: the single pulse 0.5-1.2x as
   long, or two pulses; the exact best choice across steps):
-  - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa) the least RMSE is {best6:.2f}
-    kPa, against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}; with the SS RMSE free,
+  - **0.6 mm:** keeping the SS RMSE within its bound ({ssb6:.2f} kPa) the least RMSE is {best6},
+    against hysteresis' {hy6:.2f} ({n_hy6} openings), {verdict6}; with the SS RMSE free,
     {free6:.2f} kPa (SS {fss6:.2f}), {fverdict6}. {any6}
-  - **0.9 mm:** within the SS bound ({ssb9:.3f} kPa), {best9:.2f} kPa against hysteresis'
-    {hy9:.2f} ({n_hy9} openings), {verdict9}; the plan: {plan9}. With the SS RMSE free,
+  - **0.9 mm:** within the SS bound ({ssb9:.3f} kPa) the least RMSE is {best9}, against
+    hysteresis' {hy9:.2f} ({n_hy9} openings), {verdict9}{plan9}. With the SS RMSE free,
     {free9:.2f} kPa (SS {fss9:.2f}). {any9} At 0.9 mm, {room9}
 - **Dynamic, against inverse within 2x hysteresis' openings.** Openings sized optimally along the
   chirp, as instant jumps, leave {opt6:.2f} kPa at 0.6 mm's {bound6} openings and {opt9:.2f} at

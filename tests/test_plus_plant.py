@@ -111,7 +111,7 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     text = "\n".join(plus_report.report(out))
     assert "| 0.9 mm dynamic: switches <= 2x hysteresis | 10.00 | 8.00 | no |" in text
     assert "without ECONOMY 1.00 / 1.00 kPa with 10 /" in text  # the ablation's figures reach the findings
-    assert "kPa, against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
+    assert "kPa,\n    against hysteresis' 2.00 (10 openings), so the goals need not conflict" in text
     assert "1.00 kPa (SS 0.50), below hysteresis' error" in text
     assert "| oracle's + 2 | 12: 2.10 | 12: 2.10 |" in text
     assert "12 openings reach 2.10 kPa; hysteresis' RMSE takes 13 (1.3x the oracle's)." in text
@@ -121,6 +121,12 @@ def test_plus_report_checks_every_goal_and_reports_a_miss_as_a_miss():
     assert "one opening a step, made shorter, already reaches hysteresis' RMSE" in "\n".join(plus_report.report(out))
     # SS RMSE 0.5 against a bound of 1 over the 25 s window: (1 - 0.25) 25 kPa^2 s over 2 x 2.5 s
     assert "leaves 18.75 kPa^2 s of the SS bound's squared error: a second pulse that lands 1.94 kPa off" in text
+    # An SS bound below inverse-plus's own SS error and every plan's: no figure, and no plan.
+    for c in ("inverse", "hysteresis"):
+        out[plus_report.key(("main", 0.9, "large-step", c, plus_report.ALL, None))]["ss_rmse_kpa"] = 0.1
+    text = "\n".join(plus_report.report(out))
+    assert ("the least RMSE is out of reach (no plan searched keeps it), against\n    hysteresis' 2.00 (10 openings), "
+            "so the goals conflict. With") in text
 
 
 def test_plus_report_writes_its_plots_beside_it(tmp_path):

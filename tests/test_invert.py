@@ -116,18 +116,33 @@ def test_a_fast_plan_stops_at_its_share_of_the_paper_plans_rig_time_estimated_as
         assert len(samples) // SEEK_EVERY - 1 <= len(seeks) <= len(samples) // SEEK_EVERY, (valve, len(seeks))
 
 
-class OpeningToyRig(ToyRig):
-    """The toy behind a valve that passes nothing below 3.3 ms and then opens at once (zoo:15's
-    charge went from nothing at 3 ms to 4.3 kPa at 4 ms)."""
+class ValveToyRig(ToyRig):
+    """The toy behind a valve whose pulse of on_us acts as the toy's pulse of raw(on_us)."""
+
+    def __init__(self, raw):
+        super().__init__()
+        self.raw = raw
 
     def experiment(self, valve, on_us, target_pa=None):
-        s = super().experiment(valve, 0 if on_us < 3300 else on_us + 150000, target_pa)
+        s = super().experiment(valve, self.raw(on_us), target_pa)
         s.on_us = on_us
         return s
 
 
+def opening(on_us):
+    # Nothing below 3.3 ms, then open at once (zoo:15's charge went from nothing at 3 ms to
+    # 4.3 kPa at 4 ms).
+    return 0 if on_us < 3300 else on_us + 150000
+
+
+def snapping(on_us):
+    # A little from 3.3 ms, open at once from 3.8 ms: the change jumps kilopascals within half a
+    # millisecond (zoo:15's charge: 0.2 kPa at 3.75 ms, 5 kPa at 4.25).
+    return 0 if on_us < 3300 else 3 * on_us if on_us < 3800 else on_us + 150000
+
+
 def test_a_fast_plan_finds_the_shortest_pulse_that_moves_to_a_quarter_millisecond():
-    plan, rig, samples = FastPlan(900000, budget=300, time_ratio=None), OpeningToyRig(), []
+    plan, rig, samples = FastPlan(900000, budget=300, time_ratio=None), ValveToyRig(opening), []
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
     for valve in (CHARGE, DISCHARGE):
@@ -138,20 +153,8 @@ def test_a_fast_plan_finds_the_shortest_pulse_that_moves_to_a_quarter_millisecon
         assert all(r < 20000 for r in rungs)
 
 
-class SnappingToyRig(ToyRig):
-    """The toy behind a valve that passes a little from 3.3 ms and snaps open at 3.8 ms: its
-    change jumps kilopascals within half a millisecond (zoo:15's charge: 0.2 kPa at 3.75 ms,
-    5 kPa at 4.25)."""
-
-    def experiment(self, valve, on_us, target_pa=None):
-        raw = 0 if on_us < 3300 else 3 * on_us if on_us < 3800 else on_us + 150000
-        s = super().experiment(valve, raw, target_pa)
-        s.on_us = on_us
-        return s
-
-
 def test_a_fast_plan_adds_a_short_rung_where_the_valve_snaps_open():
-    plan, rig, samples = FastPlan(900000, budget=400, time_ratio=None), SnappingToyRig(), []
+    plan, rig, samples = FastPlan(900000, budget=400, time_ratio=None), ValveToyRig(snapping), []
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
     found, t = plan._shortest(samples, CHARGE)

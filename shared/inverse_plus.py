@@ -45,11 +45,12 @@
 #             table's own question), not a new pulse from a reading the valve has not yet moved;
 #             or it closes the pulse once the reading, run on to the close, is there, allowing
 #             for the calibration's overshoot, by which a reading runs ahead of its settled end
-#             (the blob's overshoot_pct; a table that runs long).  On a chirp the paper's controller restarted a full pulse on every
-#             tick's change, and the valve's delay made each run on past the reference
-#             (paper-0.9, zoo:chirp:1: 1.39 kPa RMSE and 2062 openings, with AIM 0.15 kPa and
-#             555).  Where the new end has passed, the reference went behind the start, or the
-#             reading is past it, the step fires as before.
+#             (the blob's overshoot_pct; a table that runs long).  On a chirp the paper's
+#             controller restarted a full pulse on every tick's change, and the valve's delay
+#             made each run on past the reference (paper-0.9, zoo:chirp:1: 1.58 kPa RMSE and 2210
+#             openings for inverse, 0.15 kPa and 552 with AIM).  Where the new end has passed,
+#             the reference went behind the start, or the reading is past it, the step fires as
+#             before.  Across the zoo it costs on fast ramps and sines (docs/controllers.md).
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
 # (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs

@@ -45,12 +45,17 @@
 #             table's own question), not a new pulse from a reading the valve has not yet moved;
 #             or it closes the pulse once the reading, run on to the close, is there, allowing
 #             for the calibration's overshoot, by which a reading runs ahead of its settled end
-#             (the blob's overshoot_pct; a table that runs long).  On a chirp the paper's
-#             controller restarted a full pulse on every tick's change, and the valve's delay
-#             made each run on past the reference (paper-0.9, zoo:chirp:1: 1.58 kPa RMSE and 2210
-#             openings for inverse, 0.15 kPa and 552 with AIM).  Where the new end has passed,
-#             the reference went behind the start, or the reading is past it, the step fires as
-#             before.  Across the zoo it costs on fast ramps and sines (docs/controllers.md).
+#             (the blob's overshoot_pct; a table that runs long).  On a reference that moves in
+#             rows (changes within _ROW_MS of the last, the same way) a pulse aims where the
+#             reference will be once the valves have answered (the rows' slope over open_lag +
+#             close_lag), and the reading is to be at the reference then, not at a settled end
+#             later (no allowance); when the rows stop for two of their gaps, the pulse aims at
+#             where they stopped.  On a chirp the paper's controller restarted a full pulse on
+#             every tick's change, and the valve's delay made each run on past the reference;
+#             aiming at the reference as it is, the pulses lagged a moving one, and on fast
+#             ramps and sines that cost up to 1.46x inverse's RMSE before the lead
+#             (docs/controllers.md).  Where the new end has passed, the reference went behind
+#             the start, or the reading is past it, the step fires as before.
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
 # (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs
@@ -110,10 +115,11 @@ def parse_opts(text):
 # calibration (issue #22): JUMP_PA, _BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA, _RATE_US, _TURN_MS,
 # the band factors _BAND_*_32 (with the fast plan's true dead zone they give a band of 0.4 kPa
 # at 0.9 mm, where the paper plan's gave 7.6), and the valve lags (open_lag_us, close_lag_us:
-# the paper's valves, a 4 or 6 ms delay and a 2 ms stroke).  Of these, JUMP_PA, _TURN_MS, the
-# band factors and open_lag_us serve only TRACK and ECONOMY, which DEFAULT turns on only on a
-# lagging wall (_LAGGING_PCT); the settle detection (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA) and
-# RESIDUAL's ceiling (_RATE_US, close_lag_us) serve every table, judged on the zoo (BENCHMARKS.md).
+# the paper's valves, a 4 or 6 ms delay and a 2 ms stroke).  Of these, JUMP_PA, _TURN_MS and the
+# band factors serve only TRACK and ECONOMY, which DEFAULT turns on only on a lagging wall
+# (_LAGGING_PCT); the settle detection (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA), RESIDUAL's ceiling
+# (_RATE_US, close_lag_us) and AIM's lead (the valve lags) serve every table, judged on the zoo
+# (BENCHMARKS.md).  _ROW_MS is a fact of references, not of plants (below).
 JUMP_PA = const(500)  # a reference change this large within one tick is a step
 # A charge's peak past its settled end, in % of the change (the blob's overshoot_pct, measured
 # by the calibration: host/invert.py): 2-69 % on every zoo member, 151-188 % on the slow walls,
@@ -139,6 +145,9 @@ _CUT_SETTLE_US = const(3000000)  # RESIDUAL cuts pulses short only on walls sett
 # time constant passes 1/1.65 of that wait (the squared error of a shortfall held until the look
 # against that of an overshoot decaying); a settle wait is about four time constants, so 2.4 s,
 # and 3 s for the look's own pulse.
+_ROW_MS = const(100)  # AIM: reference changes this close are the rows of a moving reference (a
+# board's 1 ms ticks, a CSV's 1-20 ms rows), not steps (the zoo holds a step 0.5 s or more; a
+# creep's 0.25 s rows drift slowly enough for RESIDUAL's looks)
 _LONG_US = const(1 << 28)  # "long ago" (a time difference of ticks is only valid up to 2**29 us)
 _REST = const(0)
 _RELAX = const(1)
@@ -254,6 +263,12 @@ class InversePlus(Windowed):
         self.watch_back = False  # the pulse under way is a table pulse: learn what it gives back
         self.residual_due = False  # RESIDUAL has yet to look at the last pulse's outcome
         self.look_ref = 0  # the reference when RESIDUAL last looked
+        self.step_at = 0  # AIM: the last reference step's tick and reference ...
+        self.step_ref = 0
+        self.last_d = 0  # ... and its change
+        self.row_slope = 0  # the rows' slope, Pa/s (0: not moving)
+        self.leading = False  # the pulse under way aims ahead of the rows ...
+        self.lead_until = 0  # ... and re-aims at the reference if none comes by this tick
         self.rows = False  # the reference has made a small step since reset ...
         self.row_at = 0  # ... last at this tick
 
@@ -612,6 +627,8 @@ class InversePlus(Windowed):
         t = self.timer
         if ticks_diff(t.deadline, self.wake) < 0:
             self.wake = t.deadline
+        if self.leading and ticks_diff(self.lead_until, self.wake) < 0:
+            self.wake = self.lead_until
         cap = ticks_add(self.safety.opened_at, self.safety.max_on_us)
         if ticks_diff(cap, self.wake) < 0:
             self.wake = cap
@@ -627,6 +644,8 @@ class InversePlus(Windowed):
         if self._is_step(now_us, p_pa, ref_pa):
             self._on_step(now_us, p_pa, ref_pa)
             return self.safety.limit(now_us, p_pa, self.timer.valve)
+        if self.leading and ticks_diff(now_us, self.lead_until) >= 0:
+            self._unlead(now_us, p_pa, ref_pa)
         decide = ticks_diff(now_us, self.next_decision) >= 0
         if decide:
             self.next_decision = ticks_add(now_us, self.period_us)
@@ -685,6 +704,7 @@ class InversePlus(Windowed):
             step = True
             self.primed = True
             self.ref_then = ref_pa
+            self.step_ref = ref_pa  # no change yet to read a slope from (_lead)
         self.last_ref = ref_pa
         if not (step and self.opts & RESIDUAL) or self._far(p_pa, d):
             return step
@@ -713,14 +733,47 @@ class InversePlus(Windowed):
         self.last_valve = 0
         self.next_decision = ticks_add(now_us, self.period_us)
         was = self.timer.state == PULSE
+        if self.opts & AIM:
+            ref_pa += self._lead(now_us, ref_pa)
         if was and self.opts & AIM and self._aim(now_us, p_pa, ref_pa):
+            self.leading = self.row_slope != 0
             return
         if was:
             self.clean = False  # cut short: no observation
         # The old pulse no longer fits the new reference: let it relax (the paper's controller
         # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
-        if not self._fire(now_us, p_pa, ref_pa - p_pa, True) and (was or relaxing):
+        if self._fire(now_us, p_pa, ref_pa - p_pa, True):
+            self.leading = self.row_slope != 0
+        elif was or relaxing:
+            self._close_now(now_us, p_pa)
+
+    def _lead(self, now_us, ref_pa):
+        # AIM on a moving reference: how far it moves on, at its rows' slope, while the valves
+        # answer a pulse fired now (open_lag to open, close_lag to close).  0 unless this change
+        # is a row: within _ROW_MS of the last change, and the same way.
+        self.leading = False  # until a pulse aims ahead (_unlead)
+        dt = ticks_diff(now_us, self.step_at) // 1000
+        d = ref_pa - self.step_ref
+        self.step_at = now_us
+        self.step_ref = ref_pa
+        last = self.last_d
+        self.last_d = d
+        if not 0 < dt < _ROW_MS or last == 0 or (d > 0) != (last > 0):
+            self.row_slope = 0
+            return 0
+        s = d * 1000 // dt
+        s = _SLOPE_MAX if s > _SLOPE_MAX else -_SLOPE_MAX if s < -_SLOPE_MAX else s
+        self.row_slope = s if not self.row_slope else (self.row_slope + s) >> 1
+        self.lead_until = ticks_add(now_us, 2000 * dt + 1000)  # no row by then: the reference stopped
+        return self.row_slope * (self.open_lag_ms + self.close_lag_ms) // 1000
+
+    def _unlead(self, now_us, p_pa, ref_pa):
+        # The rows stopped (two of their gaps and a tick without one): a pulse aimed ahead of
+        # them aims at the reference where it stopped, allowing for the overshoot again.
+        self.leading = False
+        self.row_slope = 0
+        if self.timer.state == PULSE and not self._aim(now_us, p_pa, ref_pa):
             self._close_now(now_us, p_pa)
 
     def _aim(self, now_us, p_pa, ref_pa):
@@ -737,7 +790,8 @@ class InversePlus(Windowed):
         self.clean = False  # its change will not be that of the on-time it was fired with
         # The reading runs ahead of where the pulse settles, by up to the calibration's overshoot
         # (a peak past the settled end, in % of the change): only past that is it there.
-        there = ref_pa + err * self.over_pct // 100
+        # On a moving reference the reading is to be at it now, not its settled end later.
+        there = ref_pa + (0 if self.row_slope else err * self.over_pct // 100)
         run = self._at_close(p_pa)
         if run >= there if charge else run <= there:
             if p_pa >= there if charge else p_pa <= there:

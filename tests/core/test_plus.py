@@ -632,27 +632,61 @@ def test_aim_allows_for_the_reading_running_ahead_by_the_calibrations_overshoot(
             assert ctl.timer.started == 0 and ctl.timer.on_us == ctl.lut.on_time_us(20000, 4100)
 
 
+def test_aim_leads_a_moving_reference_by_the_valves_lags_and_re_aims_where_it_stops():
+    # Rows of 10 Pa every ms (10 kPa/s): from the second row on, a pulse aims where the reference
+    # will be once the valves have answered (open_lag + close_lag, 12 ms: 120 Pa ahead).  When
+    # the rows stop for two of their gaps and a tick, it aims at the reference where it stopped.
+    ctl = plus(RESIDUAL | AIM)
+    lut = ctl.lut
+    for k in range(3):
+        assert ctl.update(k * TICK, 20000, 22000 + 10 * k) == CHARGE
+    assert ctl.timer.started == 0 and ctl.timer.on_us == lut.on_time_us(20000, 2020 + 120)
+    ctl.update(3 * TICK, 20000, 22020)
+    ctl.update(4 * TICK, 20000, 22020)
+    assert ctl.timer.on_us == lut.on_time_us(20000, 2140)  # 2 gaps and a tick after the last row: at 5 ms
+    assert ctl.update(5 * TICK, 20000, 22020) == CHARGE
+    assert ctl.timer.started == 0 and ctl.timer.on_us == lut.on_time_us(20000, 2020)
+    # Rows 0.1 s apart are steps: no lead.
+    ctl = plus(RESIDUAL | AIM)
+    for k in range(3):
+        ctl.update(k * 100 * TICK, 20000, 22000 + 10 * k)
+    assert ctl.timer.on_us == lut.on_time_us(20000, 2020) and ctl.timer.started == 200 * TICK
+
+
+def test_aim_closes_at_a_moving_reference_without_the_overshoot_allowance():
+    # The allowance is for a reading on its way to a settled end after a step; on a moving
+    # reference the pressure is to be at the reference now.
+    ctl = plus(RESIDUAL | AIM, synthetic_blob(meta="overshoot_pct=50"))
+    for k in range(3):
+        assert ctl.update(k * TICK, 20000, 24000 + 10 * k) == CHARGE
+    assert ctl.update(3 * TICK, 24200, 24030) != CHARGE  # past 24030 + 120, not past 24030 + 2015
+
+
 def test_aim_allocates_nothing_while_it_re_times_pulses():
     ctl = plus(RESIDUAL | ADAPT | SUPPLY | AIM)
     plant = RelaxingPlant(20000, 90)
+    counts = [0, 0]  # pulses re-timed, of them where a ramp stopped (no tuple to make in the lock)
 
     def loop():
         now = ticks_add(0, -3000000)
-        aimed = 0
-        started = on_us = -1
+        started = on_us = last = -1
         for k in range(12000):
-            ref = 20000 + 3000 * ((k // 4000) % 2) + (k % 4000) * (1 if (k // 2000) % 2 else -1)  # ramps, steps
+            # ramps of 200 and 100 kPa/s, faster than the valves, held after 20 ms, and steps
+            ref = 20000 + 3000 * ((k // 4000) % 2) + min(k % 2000, 20) * (200 if (k // 2000) % 2 else -100)
             plant.step(ctl.update(now, plant.p, ref))
             t = ctl.timer
             if t.state == PULSE and t.started == started and t.on_us != on_us:
-                aimed += 1
+                counts[0] += 1
+                if ref == last:
+                    counts[1] += 1  # re-aimed where the ramp stopped
             started = t.started
             on_us = t.on_us
+            last = ref
             now = ticks_add(now, TICK)
-        return aimed
 
     ctl.update(0, plant.p, 20000)
-    assert locked(loop) > 0  # pulses were re-timed, in the lock
+    locked(loop)
+    assert counts[0] > 0 and counts[1] > 0  # pulses were re-timed, in the lock
 
 
 def test_plus_opts_by_name_and_their_errors():

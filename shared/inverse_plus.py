@@ -17,7 +17,10 @@
 #             after a close gives back (learned per valve), is twice the resolution past the
 #             reference (_cut): the slow relaxation comes back less far than one pulse aimed at
 #             the settled end would overshoot, and the look tops up sooner.  At rest it follows
-#             a creeping reference and tops up a leak (twice the resolution).
+#             a creeping reference and tops up a leak (twice the resolution).  An error inside
+#             the dead zone but past half of it gets the shortest pulse, which lands nearer
+#             (|e - z| < |e|), on a step or a look at a reference that moved, not on a moving
+#             reference's rows (_nearer): across the zoo's creeps 36 pairs better, 16 worse.
 #   TRACK     reference moves below JUMP_PA per tick are not steps but a slope (a chirp does
 #             not fire every tick).  On a moving reference, every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference
@@ -262,10 +265,12 @@ class InversePlus(Windowed):
         self.start_pa = self.close_pa = 0  # the reading a table pulse started from, and ran on to at its close
         self.watch_back = False  # the pulse under way is a table pulse: learn what it gives back
         self.residual_due = False  # RESIDUAL has yet to look at the last pulse's outcome
-        self.look_ref = 0  # the reference when RESIDUAL last looked
+        self.look_ref = 0  # the reference when RESIDUAL last looked ...
+        self.moved = False  # ... and it has moved since the look before
         self.step_at = 0  # AIM: the last reference step's tick and reference ...
         self.step_ref = 0
         self.last_d = 0  # ... and its change
+        self.is_row = False  # the last step was a row (within _ROW_MS of the one before)
         self.row_slope = 0  # the rows' slope, Pa/s (0: not moving)
         self.leading = False  # the pulse under way aims ahead of the rows ...
         self.lead_until = 0  # ... and re-aims at the reference if none comes by this tick
@@ -387,7 +392,7 @@ class InversePlus(Windowed):
         lut = self.lut
         on_us = lut.on_time_us(p_pa, err)
         if on_us <= 0:
-            on_us = self._shortest(p_pa, err) if step and self.opts & ECONOMY else 0
+            on_us = self._nearer(p_pa, err, step)
             if on_us <= 0:
                 return False
         valve = CHARGE if err > 0 else DISCHARGE
@@ -413,12 +418,23 @@ class InversePlus(Windowed):
         self.fresh = False
         return True
 
-    def _shortest(self, p_pa, err):
-        # A step's error just inside the dead zone, within an eighth of it: the shortest pulse
-        # lands within that eighth, as close as the table's resolution allows anyway.
+    def _nearer(self, p_pa, err, step):
+        # An error inside the dead zone: the shortest pulse, where it lands nearer than none.
+        # ECONOMY: a step's error within an eighth of the zone's edge (as close as the table's
+        # resolution allows anyway).  RESIDUAL: any error past half the zone (|e - z| < |e|), on
+        # a step or a look at a reference that moved, but not on a row: a moving reference
+        # comes back within the zone on its own, and every tick of a chirp would open a valve.
+        if step and self.opts & ECONOMY:
+            return self._shortest(p_pa, err, 7)
+        if self.opts & RESIDUAL and (step or self.moved) and not self.is_row:
+            return self._shortest(p_pa, err, 4)
+        return 0
+
+    def _shortest(self, p_pa, err, eighths):
+        # The shortest pulse for an error past eighths/8 of the dead zone, else 0.
         z = self.lut.resolution_pa(p_pa, err)
         e = err if err > 0 else -err  # here e < z <= 65535: the products stay small
-        if 8 * e < 7 * z:
+        if 8 * e < eighths * z:
             return 0
         return self.lut.on_time_us(p_pa, z if err > 0 else -z)
 
@@ -733,8 +749,7 @@ class InversePlus(Windowed):
         self.last_valve = 0
         self.next_decision = ticks_add(now_us, self.period_us)
         was = self.timer.state == PULSE
-        if self.opts & AIM:
-            ref_pa += self._lead(now_us, ref_pa)
+        ref_pa += self._lead(now_us, ref_pa)
         if was and self.opts & AIM and self._aim(now_us, p_pa, ref_pa):
             self.leading = self.row_slope != 0
             return
@@ -751,7 +766,7 @@ class InversePlus(Windowed):
     def _lead(self, now_us, ref_pa):
         # AIM on a moving reference: how far it moves on, at its rows' slope, while the valves
         # answer a pulse fired now (open_lag to open, close_lag to close).  0 unless this change
-        # is a row: within _ROW_MS of the last change, and the same way.
+        # is a row: within _ROW_MS of the last change, and the same way (is_row: within it).
         self.leading = False  # until a pulse aims ahead (_unlead)
         dt = ticks_diff(now_us, self.step_at) // 1000
         d = ref_pa - self.step_ref
@@ -759,7 +774,8 @@ class InversePlus(Windowed):
         self.step_ref = ref_pa
         last = self.last_d
         self.last_d = d
-        if not 0 < dt < _ROW_MS or last == 0 or (d > 0) != (last > 0):
+        self.is_row = 0 < dt < _ROW_MS
+        if not (self.is_row and self.opts & AIM) or last == 0 or (d > 0) != (last > 0):
             self.row_slope = 0
             return 0
         s = d * 1000 // dt
@@ -831,6 +847,7 @@ class InversePlus(Windowed):
             self._fire(now_us, base, ref_pa - base, False)
 
     def _ready(self, p_pa, ref_pa):
+        self.moved = ref_pa != self.look_ref  # for _nearer
         if not self.opts & RESIDUAL:
             return self.fresh or self.waited >= self.lut.settle_us
         # One look per pulse, as soon as its end is known; after that, at rest, only for a

@@ -356,6 +356,27 @@ def test_economy_fires_the_shortest_pulse_for_a_step_just_inside_the_dead_zone()
             assert abs(plant.p - 20000 - err) <= z // 8, plant.p
 
 
+def test_residual_fires_the_shortest_pulse_for_an_error_past_half_the_dead_zone_but_not_on_rows():
+    # The shortest pulse changes z: from an error e past z/2 it lands at |e - z| < e.  On a step
+    # after a hold and on a look at a reference that moved (a creep's rows, 0.25 s apart), not
+    # on the rows of a moving reference (20 ms apart), nor below z/2.
+    z = Lut(synthetic_blob()).resolution_pa(20000, 1)
+    shortest = Lut(synthetic_blob()).on_time_us(20000, z)
+    strength = 100 * z // (134 * shortest // TICK)  # a plant on which the shortest pulse makes z
+    held = lambda e: lambda k: 20000 if k < 500 else 20000 + e  # noqa: E731
+    creep = lambda e: lambda k: 20000 + e * min(k // 250, 4) // 4  # noqa: E731  four rows to e
+    rows = lambda e: lambda k: 20000 + e * min(k // 20, 4) // 4  # noqa: E731  four rows 20 ms apart
+    for opts, ref_of, err, fires in ((RESIDUAL, held, (z + 1) // 2, True), (RESIDUAL, held, z // 2 - 1, False),
+                                     (0, held, z - 1, False), (RESIDUAL, creep, z * 3 // 4, True),
+                                     (RESIDUAL, rows, z * 3 // 4, False), (RESIDUAL | AIM, rows, z * 3 // 4, False)):
+        ctl = plus(opts)
+        plant = Plant(20000, strength)
+        run(ctl, plant, ref_of(err), 3000)
+        assert ctl.pulses == (1 if fires else 0), (opts, err, z)
+        if fires:
+            assert abs(plant.p - 20000 - err) < err, plant.p
+
+
 def test_supply_compensation_lengthens_charges_at_a_weak_supply():
     assert [isqrt(n) for n in (0, 1, 3, 4, 99, 100, 1000000, (1 << 30) - 1)] == [0, 1, 1, 2, 9, 10, 1000, 32767]
     for n in range(0, 5000, 7):

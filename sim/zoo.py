@@ -1,6 +1,8 @@
 """Score the controllers across both zoos: plants (``zoo:N`` and the built-in ones) and references.
 
     python -m sim.zoo --plants 20 --signals 2 [--controllers hysteresis,inverse,...] [--json] [--plot FILE.png]
+    python -m sim.zoo --plants 10 --first-plant 20 --builtin '' --signals 2 --first-signal 3 --no-paper-signals
+                                                   (members and references nobody tuned on: held out)
 
 Every plant gets its own fast-plan table (``sim.evaluate.calibrated_lut``, cached in
 results/cache), and every controller runs on every (plant, reference). The references are the
@@ -38,8 +40,8 @@ def plant_list(n, builtin=BUILTIN_PLANTS, first=0):
     return list(builtin) + [f"zoo:{k}" for k in range(first, first + n)]
 
 
-def signal_list(m, first=1):
-    return list(PAPER_SIGNALS) + [f"zoo:{kind}:{s}" for kind in KINDS for s in range(first, first + m)]
+def signal_list(m, first=1, paper=True):
+    return list(PAPER_SIGNALS if paper else ()) + [f"zoo:{kind}:{s}" for kind in KINDS for s in range(first, first + m)]
 
 
 def oracle_defined(signal_name):
@@ -228,7 +230,12 @@ def main(argv=None):
     ap.add_argument("--plants", type=int, default=20, help="zoo members zoo:0 .. zoo:N-1, besides the built-in plants")
     ap.add_argument("--builtin", default=",".join(BUILTIN_PLANTS), help="built-in plants besides the zoo's "
                     "(comma-separated; '' for none)")
+    ap.add_argument("--first-plant", type=int, default=0, help="the first zoo member (N for zoo:N ..): members "
+                    "the controllers were never changed on")
     ap.add_argument("--signals", type=int, default=2, help="seeds of each zoo reference kind, besides the paper's")
+    ap.add_argument("--first-signal", type=int, default=1, help="the first seed of each zoo reference kind")
+    ap.add_argument("--paper-signals", action=argparse.BooleanOptionalAction, default=True,
+                    help="the paper's three signals too")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS),
                     help=f"comma-separated, of {', '.join(CONTROLLERS)} and pid-pwm")
     ap.add_argument("--workers", type=int, default=2)
@@ -237,14 +244,16 @@ def main(argv=None):
     a = ap.parse_args(argv)
     controllers = [c.strip() for c in a.controllers.split(",") if c.strip()]
     bad = [c for c in controllers if c not in CONTROLLERS + ("pid-pwm",)]
-    if bad or a.plants < 0 or a.signals < 0:
-        die(f"--controllers {bad[0]!r}: unknown" if bad else "--plants and --signals must be >= 0")
+    if bad or min(a.plants, a.signals, a.first_plant, a.first_signal) < 0:
+        die(f"--controllers {bad[0]!r}: unknown" if bad else
+            "--plants, --signals, --first-plant and --first-signal must be >= 0")
     log = (lambda m: None) if a.json else (lambda m: print(m, file=sys.stderr, flush=True))
     try:
         builtin = [b.strip() for b in a.builtin.split(",") if b.strip()]
         for b in builtin:
             make_plant(None, b)  # an unknown name fails here, in one line
-        results = run_all(plant_list(a.plants, builtin), signal_list(a.signals), controllers, a.workers, log)
+        results = run_all(plant_list(a.plants, builtin, a.first_plant),
+                          signal_list(a.signals, a.first_signal, a.paper_signals), controllers, a.workers, log)
     except PlantSpecError as e:
         die(str(e))
     summary = summarise(results, controllers)

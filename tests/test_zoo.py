@@ -92,8 +92,20 @@ def test_zoo_command_scores_a_small_zoo(tmp_path):
     assert png.stat().st_size > 10000
 
 
+def test_held_out_members_and_references():
+    assert zoo.plant_list(2, (), 20) == ["zoo:20", "zoo:21"]
+    assert zoo.signal_list(1, 3, paper=False) == ["zoo:steps:3", "zoo:grasp:3", "zoo:creep:3", "zoo:chirp:3"]
+    r = run("-m", "sim.zoo", "--plants", "1", "--builtin", "", "--signals", "1", "--first-signal", "3",
+            "--no-paper-signals", "--controllers", "hysteresis", "--json")
+    assert r.returncode == 0, r.stderr
+    runs = {(x["plant"], x["signal"]) for x in json.loads(r.stdout)["runs"]}
+    assert runs == {("zoo:0", f"zoo:{kind}:3") for kind in zoo.KINDS}
+
+
 def test_zoo_command_rejects_bad_input():
     r = run("-m", "sim.zoo", "--controllers", "hysteresis,magic")
     assert r.returncode == 2 and "magic" in r.stderr and r.stderr.count("\n") == 1
+    r = run("-m", "sim.zoo", "--first-plant", "-1")
+    assert r.returncode == 2 and "--first-plant" in r.stderr and r.stderr.count("\n") == 1
     r = run("-m", "sim.zoo", "--builtin", "paper-0.7")
     assert r.returncode == 2 and "built-in names" in r.stderr and r.stderr.count("\n") == 1

@@ -26,6 +26,8 @@ from sim.plant import Plant  # noqa: E402
 
 REPEATS = 5
 ZOO_PLANTS, ZOO_SIGNALS = 20, 2  # the zoo's seeds: members zoo:0 .. zoo:19, references seeds 1 and 2
+# Held out: members and reference seeds that no controller change was judged on (issue #22).
+HELD_PLANTS, HELD_FIRST_PLANT, HELD_SIGNALS, HELD_FIRST_SIGNAL = 10, 20, 2, 3
 
 
 def median_time(fn, repeats=REPEATS):
@@ -376,6 +378,21 @@ def zoo_section():
             f"fast-plan table; references: {', '.join(sigs)}. Plot: results/zoo.png.", ""] + body + [""]
 
 
+def held_out_section():
+    """The same score on zoo members and reference seeds that no controller change was judged on."""
+    from sim import zoo
+
+    plants = zoo.plant_list(HELD_PLANTS, (), HELD_FIRST_PLANT)
+    sigs = zoo.signal_list(HELD_SIGNALS, HELD_FIRST_SIGNAL, paper=False)
+    results = zoo.run_all(plants, sigs, zoo.CONTROLLERS, progress=lambda m: print(m, flush=True))
+    return ["## Held out: zoo members and references nobody tuned on (python -m sim.zoo)", "",
+            f"Command: `python -m sim.zoo --plants {HELD_PLANTS} --first-plant {HELD_FIRST_PLANT} --builtin '' "
+            f"--signals {HELD_SIGNALS} --first-signal {HELD_FIRST_SIGNAL} --no-paper-signals`. Plants: "
+            f"{plants[0]} .. {plants[-1]}, each with its own fast-plan table; references: {', '.join(sigs)}. "
+            "The controllers were changed and judged on the zoo above only; these check that what was "
+            "measured there carries over.", ""] + zoo.report(results, zoo.CONTROLLERS) + [""]
+
+
 def plus_section():
     """inverse-plus against the paper's controllers, ablation and drift (also results/PLUS.md)."""
     from sim import plus_report
@@ -422,6 +439,7 @@ def main():
         lines += plans_section()
         lines += zoo_plans_section()
         lines += zoo_section()
+        lines += held_out_section()
     lines += plus_section()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")

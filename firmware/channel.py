@@ -139,12 +139,30 @@ class Channel:
         self.drive(CLOSED)
 
     def clear(self):
+        # The watch starts afresh: no evidence from before CLEAR counts (falls that the leak
+        # windows took for a hole's would latch `drain` again on the next window).
         self.faults &= F_NOLUT if self.lut is None else 0  # no table is no fault one can clear
         st = self.st
         st[_MOVED_PA] = st[_P]
         st[_SAME] = 0
         st[_SAME_WORKING] = 0
         st[_SPIKES] = 0
+        st[_RESTED] = 0
+        st[_CLOSED_SINCE] = st[_NOW]
+        st[_WINDOW_AT] = st[_NOW]
+        st[_WINDOW_PA] = st[_P]
+        st[_DRAIN_RUN] = 0
+        st[_LAST_FALL] = 0
+        self._steady_again()
+
+    def _steady_again(self):
+        # The refill watch (three charges on a reference steady for 10 s: a hole) counts from
+        # now: after CLEAR, a raw pulse or an experiment the pressure is far from where the
+        # controller holds it, and its top-ups on the way back are no leak.
+        st = self.st
+        st[_REF_AT] = st[_NOW]
+        st[_STEADY] = 0
+        st[_REFILLS] = 0
 
     def fault_text(self):
         names = [n for n, bit in FAULT_NAMES if self.faults & bit]
@@ -152,6 +170,7 @@ class Channel:
 
     def start_pulse(self, now_us, valve, on_us):
         self.experiment.abort()
+        self._steady_again()
         self.mode = PULSE
         on_us = self.timer.start(now_us, valve, on_us, 0)
         if self.hw_valve:
@@ -161,6 +180,7 @@ class Channel:
 
     def start_experiment(self, now_us, valve, on_us, target_pa):
         self.timer.abort()
+        self._steady_again()
         self.mode = EXPERIMENT
         self.exp_done = False
         self.experiment.start(now_us, valve, min(on_us, self.cfg["max_on_us"]), target_pa)

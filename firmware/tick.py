@@ -26,7 +26,7 @@ if "ptr32" not in globals():
 _NOW = const(0)  # the tick being run
 _P = const(1)  # the last reading, Pa
 _REF = const(2)  # the reference, Pa
-_REF_AT = const(3)  # when the reference last changed ...
+_REF_AT = const(3)  # when the reference last changed, or a discharge fired ...
 _STEADY = const(4)  # ... and whether that is _REFILL_STEADY_US ago
 _REFILLS = const(5)  # charge openings in a row since the reference has been steady ...
 _REFILL_AT = const(6)  # ... and when the first of them opened
@@ -111,7 +111,7 @@ _DRAIN_PA = const(1000)  # ... a fall this large within one window is a leak out
 #                          after a pulse moves at most 0.6 kPa per 0.5 s on the paper's rig), and
 _DRAIN_MIN_PA = const(300)  # ... so are falls of this much in _DRAIN_RUN windows in a row that do
 _DRAIN_RUN_N = const(3)  # not shrink by a fifth each (a relaxation decays ~3x per window, a hole not)
-_REFILL_STEADY_US = const(10000000)  # the reference constant this long, then _REFILL_N charges
+_REFILL_STEADY_US = const(10000000)  # the reference constant and no discharge this long, then _REFILL_N charges
 _REFILL_N = const(3)  # with no discharge between, all within _REFILL_STEADY_US, mean the air keeps
 #                       leaking out between the controller's top-ups (a hole it is compensating)
 _SPIKE_PA = const(1500)  # one sample's step beyond any valve's reach in 1 ms (0.9 mm: ~0.7 kPa)
@@ -306,6 +306,9 @@ def _refill(st, now: int, bits: int):
     # The controller opens a valve on a reference that has long been steady: _REFILL_N charges
     # with no discharge between, all within _REFILL_STEADY_US, mean the air keeps leaking out.
     s = ptr32(st)
+    if bits == _DISCHARGE:
+        s[_REF_AT] = now  # no hole is being topped up: the 10 s of steadiness count from here
+        s[_STEADY] = 0
     if bits != _CHARGE or s[_STEADY] == 0:
         s[_REFILLS] = 0
         return

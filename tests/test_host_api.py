@@ -88,6 +88,10 @@ def test_board_in_kpa(board, lut, tmp_path):
         deadline = time.monotonic() + 20
         while ch.kpa > MAX_KPA and time.monotonic() < deadline:
             time.sleep(0.05)  # the board vents to the limit, then holds
+        # Off before CLEAR: on the virtual clock many board seconds pass between two requests,
+        # and the top-ups of this wall's long creep after the excursion, ten seconds after the
+        # last discharge, can look like a hole to the refill watch (docs/firmware.md, `drain`).
+        ch.controller = "off"
         assert ch.clear() == ()
         ch.set_kpa(15)  # accepted again
 

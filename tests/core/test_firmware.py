@@ -2,6 +2,7 @@
 
 from binascii import crc32, hexlify
 
+from firmware import tick as T
 from shared.inverse_plus import ALL, AUTO, DEFAULT, ECONOMY
 from shared.lut import Lut
 from shared.protocol import parse_reply
@@ -435,6 +436,14 @@ def test_a_leak_the_controller_keeps_topping_up_is_caught_too():
     assert "drain" in reply(ask(board, world, serial, "READ 0"))[2]["fault"]
     # Without the hole, 15 s on the same reference raise nothing.
     assert fault_after("hysteresis", 40000, 15000) == "none"
+    # CLEAR, a raw pulse or an experiment moves the pressure away: the top-ups on the way back
+    # count only once the reference has been steady for 10 s again.
+    assert reply(ask(board, world, serial, "CLEAR 0"))[0]
+    world.leak = 0
+    run_ms(board, world, 100)
+    steady, refills = T.LAYOUT[4:6]
+    st = board.channels[0].st
+    assert st[steady] == 0 and st[refills] == 0  # counting afresh
 
 
 def test_a_noisy_reading_closes_the_valves():
@@ -447,6 +456,24 @@ def test_a_noisy_reading_closes_the_valves():
         run_ms(board, world, 1)
     ok, _, f = reply(ask(board, world, serial, "READ 0"))
     assert f["fault"] == "noisy" and world.pins.get(2, 0) == 0 and world.pins.get(3, 0) == 0
+
+
+def test_clear_starts_the_leak_watch_afresh():
+    # What the windows saw before CLEAR does not latch `drain` again at once: the watch waits
+    # for 2 s of rest, as after any pulse, and then finds a hole that is still there.
+    board, world, serial = boot(CONFIG, synthetic_blob())
+    ask(board, world, serial, "CTRL 0 hysteresis")
+    ask(board, world, serial, "SET 0 40000")
+    run_ms(board, world, 2500)
+    ask(board, world, serial, "CTRL 0 off")
+    world.leak = -3
+    run_ms(board, world, 1100)
+    assert "drain" in reply(ask(board, world, serial, "READ 0"))[2]["fault"]
+    assert reply(ask(board, world, serial, "CLEAR 0"))[0]
+    run_ms(board, world, 1500)
+    assert reply(ask(board, world, serial, "READ 0"))[2]["fault"] == "none"
+    run_ms(board, world, 1500)
+    assert "drain" in reply(ask(board, world, serial, "READ 0"))[2]["fault"]
 
 
 def test_leak_checks_still_work_after_a_long_hold():

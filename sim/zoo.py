@@ -12,6 +12,11 @@ worst over the pairs: the RMSE over the oracle's (where the oracle is defined: s
 whose every hold lasts at least ``ORACLE_MIN_HOLD_S``), over inverse's, and over the better of
 inverse's and hysteresis'; and the valve openings over the oracle's. Each run's metrics are cached,
 keyed by its names and the code and plant files it comes from (``CODE``).
+
+A pair's figures move with the sensor's noise, which moves the calibration's chain, the table and
+the loop: across three noise seeds, inverse on zoo:15 with zoo:creep:2 gave 0.33 to 1.62 kPa.
+``--noise-seeds K`` runs every plant on K seeds, each calibrated anew, and judges each pair by
+the medians over them.
 """
 
 import argparse
@@ -51,37 +56,63 @@ def oracle_defined(signal_name):
     return sig.is_step and min(b - a for a, b, _ in sig.steps) >= ORACLE_MIN_HOLD_S
 
 
-def _calibrate(plant):
+NOISE_SEED0 = 1000  # --noise-seeds: the plant's own sensor-noise seed, then 1001, 1002, ...
+METRICS = ("rmse_kpa", "ss_rmse_kpa", "switches")
+
+
+def noise_args(k):
+    """The plant arguments of noise variant k: 0 is the plant as it is."""
+    return None if k == 0 else {"seed": NOISE_SEED0 + k}
+
+
+def _calibrate(variant):
     from sim.evaluate import calibrated_lut
 
-    calibrated_lut(None, plant, None)
-    return plant
+    plant, k = variant
+    calibrated_lut(None, plant, noise_args(k))
+    return variant
 
 
 def _run(job):
-    plant, signal, controller = job
+    plant, signal, controller, k = job
+    args = noise_args(k)
 
     def compute():
         from sim.evaluate import evaluate
 
-        res, _ = evaluate(controller, signal, None, plant)
-        return json.dumps({k: res[k] for k in ("rmse_kpa", "ss_rmse_kpa", "switches")}).encode()
+        res, _ = evaluate(controller, signal, None, plant, args)
+        return json.dumps({m: res[m] for m in METRICS}).encode()
 
-    return job, json.loads(cached("zoo-run", "json", CODE, [plant, signal, controller], compute))
+    key = [plant, signal, controller] + ([args] if args else [])
+    return job, json.loads(cached("zoo-run", "json", CODE, key, compute))
 
 
-def run_all(plants, sigs, controllers, workers=2, progress=print):
-    """{(plant, signal, controller): metrics} for every pair the controllers are defined on."""
-    jobs = [(p, s, c) for p in plants for s in sigs for c in controllers if c != "oracle" or oracle_defined(s)]
-    out = {}
-    with ProcessPoolExecutor(workers) as pool:
-        for k, plant in enumerate(pool.map(_calibrate, plants), 1):
-            progress(f"[calibrate {k}/{len(plants)}] {plant}: table ready")
-        for k, (job, res) in enumerate(pool.map(_run, jobs), 1):
-            out[job] = res
-            if k % 25 == 0 or k == len(jobs):
-                progress(f"[run {k}/{len(jobs)}] {job[0]} {job[1]} {job[2]}: RMSE {res['rmse_kpa']:.2f} kPa")
+def _median(runs):
+    # A pair's figures over its noise variants: each metric's median (for 1, that run's own).
+    out = {m: float(np.median([r[m] for r in runs])) for m in METRICS}
+    if len(runs) > 1:
+        out["rmse_by_noise_kpa"] = [r["rmse_kpa"] for r in runs]
     return out
+
+
+def run_all(plants, sigs, controllers, workers=2, progress=print, noise_seeds=1):
+    """{(plant, signal, controller): metrics} for every pair the controllers are defined on.
+
+    With noise_seeds K > 1 every plant also runs on K - 1 more sensor-noise seeds, each with its
+    own calibration (the whole of a user's path: the noise moves a calibration's chain, its table
+    and every closed loop), and a pair's metrics are the medians over the K."""
+    variants = [(p, k) for p in plants for k in range(noise_seeds)]
+    jobs = [(p, s, c, k) for p, k in variants for s in sigs for c in controllers
+            if c != "oracle" or oracle_defined(s)]
+    by = {}
+    with ProcessPoolExecutor(workers) as pool:
+        for n, (plant, k) in enumerate(pool.map(_calibrate, variants), 1):
+            progress(f"[calibrate {n}/{len(variants)}] {plant}{f' noise {k}' if k else ''}: table ready")
+        for n, (job, res) in enumerate(pool.map(_run, jobs), 1):
+            by.setdefault(job[:3], []).append(res)
+            if n % 25 == 0 or n == len(jobs):
+                progress(f"[run {n}/{len(jobs)}] {job[0]} {job[1]} {job[2]}: RMSE {res['rmse_kpa']:.2f} kPa")
+    return {j: _median(runs) for j, runs in by.items()}
 
 
 def _stats(values):
@@ -238,22 +269,25 @@ def main(argv=None):
                     help="the paper's three signals too")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS),
                     help=f"comma-separated, of {', '.join(CONTROLLERS)} and pid-pwm")
+    ap.add_argument("--noise-seeds", type=int, default=1, help="run every plant on this many sensor-noise seeds, "
+                    "each calibrated anew, and judge each pair by its medians (1: the plant's own seed only)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", action="store_true", help="print one JSON object: the summary and every run")
     ap.add_argument("--plot", metavar="FILE.png", help="draw the ratios' distributions")
     a = ap.parse_args(argv)
     controllers = [c.strip() for c in a.controllers.split(",") if c.strip()]
     bad = [c for c in controllers if c not in CONTROLLERS + ("pid-pwm",)]
-    if bad or min(a.plants, a.signals, a.first_plant, a.first_signal) < 0:
+    if bad or min(a.plants, a.signals, a.first_plant, a.first_signal) < 0 or a.noise_seeds < 1:
         die(f"--controllers {bad[0]!r}: unknown" if bad else
-            "--plants, --signals, --first-plant and --first-signal must be >= 0")
+            "--plants, --signals, --first-plant and --first-signal must be >= 0, --noise-seeds >= 1")
     log = (lambda m: None) if a.json else (lambda m: print(m, file=sys.stderr, flush=True))
     try:
         builtin = [b.strip() for b in a.builtin.split(",") if b.strip()]
         for b in builtin:
             make_plant(None, b)  # an unknown name fails here, in one line
         results = run_all(plant_list(a.plants, builtin, a.first_plant),
-                          signal_list(a.signals, a.first_signal, a.paper_signals), controllers, a.workers, log)
+                          signal_list(a.signals, a.first_signal, a.paper_signals), controllers, a.workers, log,
+                          a.noise_seeds)
     except PlantSpecError as e:
         die(str(e))
     summary = summarise(results, controllers)

@@ -102,10 +102,28 @@ def test_held_out_members_and_references():
     assert runs == {("zoo:0", f"zoo:{kind}:3") for kind in zoo.KINDS}
 
 
+def test_a_pair_on_several_noise_seeds_is_judged_by_its_medians():
+    assert zoo.noise_args(0) is None and zoo.noise_args(2) == {"seed": zoo.NOISE_SEED0 + 2}
+    runs = [{"rmse_kpa": r, "ss_rmse_kpa": ss, "switches": n} for r, ss, n in ((1.0, 0.2, 9), (4.0, 0.1, 3), (2.0, 0.3, 5))]
+    assert zoo._median(runs) == {"rmse_kpa": 2.0, "ss_rmse_kpa": 0.2, "switches": 5.0, "rmse_by_noise_kpa": [1.0, 4.0, 2.0]}
+    assert zoo._median(runs[:1]) == {"rmse_kpa": 1.0, "ss_rmse_kpa": 0.2, "switches": 9.0}
+    r = run("-m", "sim.zoo", "--plants", "1", "--builtin", "", "--signals", "1", "--no-paper-signals",
+            "--controllers", "hysteresis", "--noise-seeds", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)["runs"]
+    assert len(out) == 4  # one per reference: the two seeds' runs folded into one
+    for x in out:
+        a, b = x["rmse_by_noise_kpa"]
+        assert x["rmse_kpa"] == pytest.approx((a + b) / 2)
+    assert any(x["rmse_by_noise_kpa"][0] != x["rmse_by_noise_kpa"][1] for x in out)  # the noise moves a run
+
+
 def test_zoo_command_rejects_bad_input():
     r = run("-m", "sim.zoo", "--controllers", "hysteresis,magic")
     assert r.returncode == 2 and "magic" in r.stderr and r.stderr.count("\n") == 1
     r = run("-m", "sim.zoo", "--first-plant", "-1")
     assert r.returncode == 2 and "--first-plant" in r.stderr and r.stderr.count("\n") == 1
+    r = run("-m", "sim.zoo", "--noise-seeds", "0")
+    assert r.returncode == 2 and "--noise-seeds" in r.stderr and r.stderr.count("\n") == 1
     r = run("-m", "sim.zoo", "--builtin", "paper-0.7")
     assert r.returncode == 2 and "built-in names" in r.stderr and r.stderr.count("\n") == 1

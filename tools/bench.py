@@ -28,6 +28,7 @@ REPEATS = 5
 ZOO_PLANTS, ZOO_SIGNALS = 20, 2  # the zoo's seeds: members zoo:0 .. zoo:19, references seeds 1 and 2
 # Held out: members and reference seeds that no controller change was judged on (issue #22).
 HELD_PLANTS, HELD_FIRST_PLANT, HELD_SIGNALS, HELD_FIRST_SIGNAL = 10, 20, 2, 3
+NOISE_SEEDS = 3  # both zoos: every plant on its own sensor-noise seed and two more, a pair judged by medians
 
 
 def median_time(fn, repeats=REPEATS):
@@ -369,13 +370,16 @@ def zoo_section():
     from sim import zoo
 
     plants, sigs = zoo.plant_list(ZOO_PLANTS), zoo.signal_list(ZOO_SIGNALS)
-    results = zoo.run_all(plants, sigs, zoo.CONTROLLERS, progress=lambda m: print(m, flush=True))
+    results = zoo.run_all(plants, sigs, zoo.CONTROLLERS, progress=lambda m: print(m, flush=True),
+                          noise_seeds=NOISE_SEEDS)
     zoo.plot(results, zoo.CONTROLLERS, ROOT / "results/zoo.png")
     body = zoo.report(results, zoo.CONTROLLERS)
     return ["## Across the zoos (python -m sim.zoo)", "",
-            f"Command: `python -m sim.zoo --plants {ZOO_PLANTS} --signals {ZOO_SIGNALS}`. Plants: "
-            f"{', '.join(plants[:len(zoo.BUILTIN_PLANTS)])} and zoo:0 .. zoo:{ZOO_PLANTS - 1}, each with its own "
-            f"fast-plan table; references: {', '.join(sigs)}. Plot: results/zoo.png.", ""] + body + [""]
+            f"Command: `python -m sim.zoo --plants {ZOO_PLANTS} --signals {ZOO_SIGNALS} --noise-seeds {NOISE_SEEDS}`. "
+            f"Plants: {', '.join(plants[:len(zoo.BUILTIN_PLANTS)])} and zoo:0 .. zoo:{ZOO_PLANTS - 1}, each on its own "
+            f"sensor-noise seed and on seeds {', '.join(str(zoo.NOISE_SEED0 + k) for k in range(1, NOISE_SEEDS))}, "
+            f"each of those {NOISE_SEEDS} with its own fast-plan table; a pair's figures are the medians over them. "
+            f"References: {', '.join(sigs)}. Plot: results/zoo.png.", ""] + body + [""]
 
 
 def held_out_section():
@@ -384,11 +388,13 @@ def held_out_section():
 
     plants = zoo.plant_list(HELD_PLANTS, (), HELD_FIRST_PLANT)
     sigs = zoo.signal_list(HELD_SIGNALS, HELD_FIRST_SIGNAL, paper=False)
-    results = zoo.run_all(plants, sigs, zoo.CONTROLLERS, progress=lambda m: print(m, flush=True))
+    results = zoo.run_all(plants, sigs, zoo.CONTROLLERS, progress=lambda m: print(m, flush=True),
+                          noise_seeds=NOISE_SEEDS)
     return ["## Held out: zoo members and references nobody tuned on (python -m sim.zoo)", "",
             f"Command: `python -m sim.zoo --plants {HELD_PLANTS} --first-plant {HELD_FIRST_PLANT} --builtin '' "
-            f"--signals {HELD_SIGNALS} --first-signal {HELD_FIRST_SIGNAL} --no-paper-signals`. Plants: "
-            f"{plants[0]} .. {plants[-1]}, each with its own fast-plan table; references: {', '.join(sigs)}. "
+            f"--signals {HELD_SIGNALS} --first-signal {HELD_FIRST_SIGNAL} --no-paper-signals --noise-seeds "
+            f"{NOISE_SEEDS}`. Plants: {plants[0]} .. {plants[-1]}, each on {NOISE_SEEDS} noise seeds as above; "
+            f"references: {', '.join(sigs)}. "
             "The controllers were changed and judged on the zoo above only; these check that what was "
             "measured there carries over.", ""] + zoo.report(results, zoo.CONTROLLERS) + [""]
 

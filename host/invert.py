@@ -1,7 +1,8 @@
 """Invert calibration samples into the two tables of the LUT blob (paper Sec. III-B).
 
 For each valve and on-time, the settled changes measured at scattered initial pressures are
-interpolated onto the uniform pressure rows that they bracket or lie close to (past the first
+interpolated onto the uniform pressure rows that they bracket or lie close to (a pulse shorter
+than 20 ms across the fast plan's 15 kPa between its short-rung pressures; past the first
 or last sample, along the secant to a sample at least SECANT_PA away; a deflation as the
 fraction of the pressure above the vent floor that it releases, which hardly moves with the
 start pressure, where the change itself falls to zero with it); between such
@@ -10,9 +11,12 @@ pressure, so copying a sample from kilopascals away is worse), and only past the
 the nearest samples up to FAR_PA away.  Along each row, dP(t_on) is made monotone by
 isotonic regression (pool-adjacent-violators), then inverted onto the error axis by linear
 interpolation.  The error axis is fine over the changes of the pulses shorter than the paper's
-20 ms (where a valve that opens partly makes its change bend) and coarse beyond.  The change of
-the shortest on-time is the row's dead zone; errors below it keep the shortest on-time in the
-cells (the lookup returns 0 there).  Beyond the largest measured change the on-time is
+20 ms (where a valve that opens partly makes its change bend) and coarse beyond.  Where a row's
+pulses start to move the pressure, a still pulse that moved a little lies on the valve's ramp
+and the line to the first that moved holds; one that moved nothing may sit under a cliff, and
+the row starts where the next segment, drawn back, reaches zero.  The change of the shortest
+on-time is the row's dead zone; errors below it keep the shortest on-time in the cells (the
+lookup returns 0 there).  Beyond the largest measured change the on-time is
 extrapolated along the last segment, up to the valve maximum; a row whose change stopped
 growing (vented to the floor) answers larger errors with the shortest on-time that gets there.
 """
@@ -21,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.plans import SHORT_MOVE_PA, T_MIN_US
+from host.plans import SHORT_MOVE_PA, SHORT_PRESSURES_PA, T_MIN_US
 from shared.blob import build
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -41,9 +45,18 @@ FINE_STEPS = 20
 NEAR_PA = 2500  # an on-time's samples tell a row this close to one of them, or between two of
 SPAN_PA = 7500  # them this far apart; a row interpolates other on-times from its neighbours in
 FAR_PA = 7500  # on-time, and past its first or last takes the nearest samples up to this far
+# The fast plan measures its rungs under 20 ms at SHORT_PRESSURES_PA only, 15 kPa apart (each
+# within a seek's 1.25 kPa): between two of them, the change a short pulse makes moves smoothly
+# with the start pressure, and the row's neighbours in on-time are milliseconds away, where the
+# change bends (zoo:3 at 35 kPa: 4.75 ms 3.06 kPa, then nothing told to 20 ms; along on-time
+# the row read a 5 kPa error as 7 ms, where 6 ms makes it, and small steps overshot by 1.7 kPa).
+SHORT_SPAN_PA = max(np.diff(SHORT_PRESSURES_PA)) + 2 * 1250
 SECANT_PA = 2000  # a slope to extrapolate along spans at least this much (noise stays small)
 UNREACHABLE_PA = 65535
 SATURATED_PA = 200  # a row's change that grows less than this has stopped growing
+# A settled change this large is the valve's, not the sensor's: the change is the difference of
+# two means of 25 readings, 5.7 Pa rms at the sensor's ~20 Pa; this is 4.4 of those.
+RAMP_PA = SHORT_MOVE_PA // 4
 LAG_DP_PA = 2000  # charges this large tell how far the pressure runs ahead of the wall
 
 
@@ -142,7 +155,7 @@ def forward_grid(samples, valve, p_axis=P_AXIS):
         told[:, k] = near <= NEAR_PA
         if len(p) > 1:
             hi = np.clip(np.searchsorted(p, rows), 1, len(p) - 1)
-            told[:, k] |= (rows >= p[0]) & (rows <= p[-1]) & (p[hi] - p[hi - 1] <= SPAN_PA)
+            told[:, k] |= (rows >= p[0]) & (rows <= p[-1]) & (p[hi] - p[hi - 1] <= (SHORT_SPAN_PA if t < T_MIN_US else SPAN_PA))
         ok = near <= FAR_PA
         grid[ok, k] = est[ok]
         counts[ok, k] = 1.0 / (1.0 + near[ok] / 1000.0)
@@ -209,7 +222,20 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
         forward[g, ok] = d
         if d[-1] <= max(d[0], 0.0) + 200.0:
             continue  # no on-time changes the pressure here (deflation at 0 kPa, say)
-        d = np.maximum(d, 0.0) + np.arange(len(d)) * 1e-3  # strictly increasing for the inverse
+        d = np.maximum(d, 0.0)
+        # Between a row's longest on-time that moved nothing and its shortest that moved, the
+        # valve starts to open.  A still pulse that moved a little (paper-0.9 at 20 kPa: 2.75 ms,
+        # 81 Pa; 3 ms, 357 Pa) lies on a ramp, and the line between them holds.  One that moved
+        # nothing may sit just below a cliff (zoo:17: nothing up to 3.85 ms, 0.26 kPa at 3.9):
+        # there the line starts where the next segment, drawn back, reaches zero, so that a
+        # pulse it reads moves the pressure (the line from 3.75 ms read 0.1-0.2 kPa as pulses
+        # that moved nothing, and every look fired them again).
+        first = int(np.argmax(d >= SHORT_MOVE_PA))
+        if 0 < first < len(d) - 1 and d[first - 1] < RAMP_PA and d[first + 1] > d[first]:
+            slope = (d[first + 1] - d[first]) / (t[first + 1] - t[first])
+            onset = max(t[first - 1], t[first] - d[first] / slope)
+            t, d = np.concatenate(([onset], t[first:])), np.concatenate(([0.0], d[first:]))
+        d = d + np.arange(len(d)) * 1e-3  # strictly increasing for the inverse
         # The smallest change the plan counts as the valve's: below it a pulse moves the
         # pressure by the sensor's noise, and an error that small is no error.
         dead[g] = max(d[0], SHORT_MOVE_PA)

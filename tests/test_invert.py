@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 
-from host.invert import E_AXIS, FINE_STEPS, SECANT_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
+from host.invert import E_AXIS, FINE_STEPS, SECANT_PA, SPAN_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
 from host.plans import (ESTIMATE_EVERY, PAPER_PRESSURES_PA, RIG_TIME_RATIO, SEEK_EVERY, SHORT_MOVE_PA,
-                        SHORT_REFINE, SHORT_RUNGS_US, SHORT_STEP_US, FastPlan, PaperPlan)
+                        SHORT_PRESSURES_PA, SHORT_REFINE, SHORT_RUNGS_US, SHORT_STEP_US, FastPlan, PaperPlan)
 from host.rig import Sample
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -202,6 +202,20 @@ def test_a_sparse_rung_leaves_the_rows_between_its_samples_to_its_neighbours():
     assert not np.isnan(grid[told, k]).any()
 
 
+def test_a_short_rung_tells_the_rows_between_the_plans_short_pressures():
+    # The fast plan measures a rung under 20 ms at SHORT_PRESSURES_PA only, 15 kPa apart: the rows
+    # between take its change across the pressures, not along on-time from rungs milliseconds away.
+    full = [sample(CHARGE, t, p0, t // 4) for t in (4000, 20000) for p0 in range(0, 55001, 2500)]
+    short = [sample(CHARGE, 6000, p0 + 400, 3000 - p0 // 50) for p0 in SHORT_PRESSURES_PA]
+    on, grid, _ = forward_grid(full + short, CHARGE)
+    k = list(on).index(6000)
+    rows = rows_pa()
+    inside = (rows >= SHORT_PRESSURES_PA[0] + 400) & (rows <= SHORT_PRESSURES_PA[-1] + 400)
+    assert np.allclose(grid[inside, k], 3000 - (rows[inside] - 400) / 50, atol=1)
+    # A long rung as sparse is still left to its neighbours (test above).
+    assert max(np.diff(SHORT_PRESSURES_PA)) > SPAN_PA
+
+
 def test_a_fast_plan_measures_its_longest_rung_from_its_edge_first():
     # That sample decides whether the ladder must reach further; a full vent takes seconds.
     # Each rung the reach adds is measured from its edge's cell within a few experiments.
@@ -261,6 +275,29 @@ def test_a_row_whose_shortest_pulse_moved_nothing_keeps_the_plans_smallest_move_
     table = invert_valve(samples, CHARGE, 1000000)
     assert np.all(table.dead_zone_pa == SHORT_MOVE_PA)
     assert SHORT_MOVE_PA < 200 + 40 * 3  # the next rung's change lies above it
+
+
+def test_a_row_that_moved_nothing_below_a_cliff_starts_where_the_next_segment_reaches_zero():
+    # zoo:17's charge: nothing at 3.75 ms, 0.3 kPa at 4 ms, 1.6 at 4.25.  A line from 3.75 ms
+    # read a 150 Pa error as 3.875 ms, which moves nothing there; the segment 4 - 4.25 ms, drawn
+    # back, reaches zero at 3.94 ms, and the line starts there.
+    cliff = {3750: 0, 4000: 300, 4250: 1600, 4500: 2100, 6000: 5000}
+    samples = [sample(CHARGE, t, p0, dp) for t, dp in cliff.items() for p0 in range(0, 55001, 2500)]
+    table = invert_valve(samples, CHARGE, 1000000)
+    errors, g = errors_pa(table.e_axis), 10
+    onset = 4000 - 300 / ((1600 - 300) / 250)
+    j = int(np.argmax(errors >= 150))
+    assert onset < table.cells_us[g, j] < 4000
+    assert abs(table.cells_us[g, j] - (onset + (4000 - onset) * errors[j] / 300)) < 2
+    assert np.all(table.dead_zone_pa == SHORT_MOVE_PA)
+    # A still pulse that moved a little lies on a ramp (paper-0.9 at 20 kPa: 81 Pa at 2.75 ms,
+    # 357 Pa at 3 ms): the line between them stays.
+    ramp = {2750: 81, 3000: 357, 3500: 1394, 4000: 2257, 6000: 5000}
+    samples = [sample(CHARGE, t, p0, dp) for t, dp in ramp.items() for p0 in range(0, 55001, 2500)]
+    table = invert_valve(samples, CHARGE, 1000000)
+    j = int(np.argmax(errors_pa(table.e_axis) >= 200))
+    e = errors_pa(table.e_axis)[j]
+    assert abs(table.cells_us[g, j] - (2750 + 250 * (e - 81) / (357 - 81))) < 15, table.cells_us[g, j]
 
 
 def test_the_error_axis_is_fine_over_the_changes_of_pulses_shorter_than_the_papers():

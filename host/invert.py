@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from host.plans import SHORT_MOVE_PA, SHORT_PRESSURES_PA, T_MIN_US
+from host.plans import SHORT_MOVE_PA, SHORT_NEAR_PA, SHORT_PRESSURES_PA, T_MIN_US
 from shared.blob import build
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -46,11 +46,11 @@ NEAR_PA = 2500  # an on-time's samples tell a row this close to one of them, or 
 SPAN_PA = 7500  # them this far apart; a row interpolates other on-times from its neighbours in
 FAR_PA = 7500  # on-time, and past its first or last takes the nearest samples up to this far
 # The fast plan measures its rungs under 20 ms at SHORT_PRESSURES_PA only, 15 kPa apart (each
-# within a seek's 1.25 kPa): between two of them, the change a short pulse makes moves smoothly
+# within SHORT_NEAR_PA): between two of them, the change a short pulse makes moves smoothly
 # with the start pressure, and the row's neighbours in on-time are milliseconds away, where the
 # change bends (zoo:3 at 35 kPa: 4.75 ms 3.06 kPa, then nothing told to 20 ms; along on-time
 # the row read a 5 kPa error as 7 ms, where 6 ms makes it, and small steps overshot by 1.7 kPa).
-SHORT_SPAN_PA = max(np.diff(SHORT_PRESSURES_PA)) + 2 * 1250
+SHORT_SPAN_PA = max(np.diff(SHORT_PRESSURES_PA)) + 2 * SHORT_NEAR_PA
 SECANT_PA = 2000  # a slope to extrapolate along spans at least this much (noise stays small)
 UNREACHABLE_PA = 65535
 SATURATED_PA = 200  # a row's change that grows less than this has stopped growing

@@ -78,6 +78,7 @@ SHORT_STEP_US = 250
 SHORT_RUNGS_US = (0, 500, 1000, 2000, 4000)  # past the shortest pulse that moves the pressure
 SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::3]  # 0, 10, 25, 40, 55 kPa
 SHORT_REFINE = 2  # at most this many midpoints between short rungs whose changes differ by > gap_pa
+SHORT_NEAR_PA = 1250  # a short rung's sample this close to one of SHORT_PRESSURES_PA counts as measured there
 
 
 @dataclass(frozen=True)
@@ -206,7 +207,7 @@ class FastPlan:
         for _ in range(SHORT_REFINE):
             gaps = []
             for at in SHORT_PRESSURES_PA:
-                dps = [_nearest_dp(own, r, at, 1250) for r in rungs]
+                dps = [_nearest_dp(own, r, at, SHORT_NEAR_PA) for r in rungs]
                 gaps += [(abs(dps[i + 1] - dps[i]), i) for i in range(len(rungs) - 1)
                          if dps[i] is not None and dps[i + 1] is not None
                          and rungs[i + 1] - rungs[i] >= 2 * SHORT_STEP_US]  # a midpoint on the search's grid

@@ -14,7 +14,7 @@ inverse's and hysteresis'; and the valve openings over the oracle's. Each run's 
 keyed by its names and the code and plant files it comes from (``CODE``).
 
 A pair's figures move with the sensor's noise, which moves the calibration's chain, the table and
-the loop: across three noise seeds, inverse on zoo:15 with zoo:creep:2 gave 0.33 to 1.62 kPa.
+the loop: across three noise seeds, inverse-plus on zoo:10 with zoo:chirp:1 gave 0.085 to 0.338 kPa.
 ``--noise-seeds K`` runs every plant on K seeds, each calibrated anew, and judges each pair by
 the medians over them.
 """

@@ -17,10 +17,12 @@
 #             after a close gives back (learned per valve), is twice the resolution past the
 #             reference (_cut): the slow relaxation comes back less far than one pulse aimed at
 #             the settled end would overshoot, and the look tops up sooner.  At rest it follows
-#             a creeping reference and tops up a leak (twice the resolution).  An error inside
-#             the dead zone but past half of it gets the shortest pulse, which lands nearer
-#             (|e - z| < |e|), on a step or a look at a reference that moved, not on a moving
-#             reference's rows (_nearer): across the zoo's creeps 36 pairs better, 16 worse.
+#             a creeping reference and tops up a leak (twice the resolution); there a step's
+#             pulse and the leak's test start from the last block's mean, not from one reading
+#             (_base).  An error inside the dead zone but past half of it gets the shortest
+#             pulse, which lands nearer (|e - z| < |e|), on a step or a look at a reference that
+#             moved, not on a moving reference's rows (_nearer): across the zoo's creeps 36
+#             pairs better, 16 worse.
 #   TRACK     reference moves below JUMP_PA per tick are not steps but a slope (a chirp does
 #             not fire every tick).  On a moving reference, every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference
@@ -509,11 +511,15 @@ class InversePlus(Windowed):
 
     def _base(self, p_pa):
         # The pressure a new pulse starts from: with RESIDUAL, where the last pulse's relaxation
-        # is known to end while it is under way (the table's rows are settled pressures), else
-        # the reading (at rest it is the settled pressure, and it follows a leak).
-        if self.opts & RESIDUAL and self.settled_ok and self.phase == _RELAX and not self.timer.state:
-            return self.settled_pa
-        return p_pa
+        # is known to end while it is under way (the table's rows are settled pressures), at rest
+        # the last block's mean (_BLOCK readings: one reading's noise, a sigma of up to 0.09 kPa on
+        # the zoo's sensors against a resolution of 0.1 kPa, would aim a step's pulse or fire a
+        # top-up by itself), else the reading.
+        if not self.opts & RESIDUAL or self.timer.state:
+            return p_pa
+        if self.phase == _RELAX:
+            return self.settled_pa if self.settled_ok else p_pa
+        return self.mean_pa if self.has_prev else p_pa
 
     def _far(self, p_pa, err):
         # An error (or change) of at least twice the table's resolution at p_pa.
@@ -627,6 +633,8 @@ class InversePlus(Windowed):
             hi = self.last_ref + self._band(k, -1) - 1
             self.band_hi = hi if hi < self.hi_pa else self.hi_pa
         hold(self.q, 0, self.band_lo, self.band_hi)
+        if self.has_prev and not self.band_lo <= self.mean_pa <= self.band_hi:
+            return now_us  # the readings are in the band, but their mean, which decides, is not
         return ticks_add(now_us, _LONG_US)
 
     def _band(self, k, side):
@@ -758,7 +766,8 @@ class InversePlus(Windowed):
         # The old pulse no longer fits the new reference: let it relax (the paper's controller
         # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
-        if self._fire(now_us, p_pa, ref_pa - p_pa, True):
+        base = p_pa if was or self.phase == _RELAX else self._base(p_pa)
+        if self._fire(now_us, base, ref_pa - base, True):
             self.leading = self.row_slope != 0
         elif was or relaxing:
             self._close_now(now_us, p_pa)
@@ -858,6 +867,7 @@ class InversePlus(Windowed):
             self.residual_due = False
             ready = True
         else:
-            ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(p_pa, ref_pa - p_pa))
+            level = self._base(p_pa)
+            ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(level, ref_pa - level))
         self.look_ref = ref_pa
         return ready

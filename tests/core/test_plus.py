@@ -300,6 +300,48 @@ def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():
     assert ctl.pulses > before + 1 and worst <= 2 * ctl.lut.resolution_pa(21000, 1) + 100, worst
 
 
+def noisy_rest_run(ctl, force_full, spike_pa, leak_every=0, ticks=5000, noise_pa=20):
+    # A pressure held at 20 kPa (leaking 1 Pa every leak_every ticks), read with a noise of up
+    # to noise_pa and, every 97th tick, a spike of spike_pa; then a step to 25 kPa.  Returns
+    # the outputs, and the step's on-time with the one the table gives from the true pressure.
+    plant = Plant(20000)
+    noise = Lcg(3)
+    outs = []
+    for k in range(ticks + 1):
+        if leak_every and k % leak_every == 0:
+            plant.p -= 1
+        reading = plant.p + noise.below(2 * noise_pa + 1) - noise_pa + (spike_pa if k % 97 == 96 else 0)
+        ref = 20000 if k < ticks else 25000
+        want = ctl.lut.on_time_us(plant.p, ref - plant.p)
+        if force_full:
+            shut(ctl.q)
+        out = ctl.update(k * TICK, reading, ref)
+        plant.step(out)
+        outs.append(out)
+    return outs, ctl.timer.deadline - ticks * TICK, want
+
+
+def test_at_rest_one_noisy_reading_neither_fires_a_top_up_nor_aims_a_step():
+    # At rest RESIDUAL judges the error on the last block's mean: a reading past twice the
+    # resolution fires nothing while the pressure is where it should be, and a step's pulse is
+    # timed from the pressure, not from the spike that came with it.
+    ctl = plus(RESIDUAL)
+    spike = 3 * ctl.lut.resolution_pa(20000, -1)
+    outs, on_us, want = noisy_rest_run(ctl, False, spike)
+    assert ctl.pulses == 1 and not any(outs[:5000]), ctl.pulses
+    assert abs(on_us - want) <= 2 * ctl.lut.unit_us, (on_us, want)
+
+
+def test_at_rest_the_quiet_window_follows_the_mean_that_decides():
+    # A leak slow against the noise: once the mean has left the band, readings still fall
+    # inside it.  The window must let the decision through, so the output is the same with the
+    # window shut on every tick.
+    for leak_every, noise_pa in ((10, 200), (7, 300)):
+        a = noisy_rest_run(plus(RESIDUAL | ADAPT), False, 0, leak_every, 20000, noise_pa)
+        b = noisy_rest_run(plus(RESIDUAL | ADAPT), True, 0, leak_every, 20000, noise_pa)
+        assert a == b and any(a[0][:20000]), leak_every
+
+
 def test_track_does_not_wait_for_relaxation_on_a_ramp():
     def ramp(k):
         return 20000 + 20 * k  # 20 kPa/s

@@ -766,7 +766,7 @@ class InversePlus(Windowed):
         # The old pulse no longer fits the new reference: let it relax (the paper's controller
         # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
-        base = p_pa if was or self.phase == _RELAX else self._base(p_pa)
+        base = self._base(p_pa) if self.phase == _REST else p_pa  # a relaxation's end aims no step
         if self._fire(now_us, base, ref_pa - base, True):
             self.leading = self.row_slope != 0
         elif was or relaxing:

@@ -302,15 +302,16 @@ def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():
 
 def noisy_rest_run(ctl, force_full, spike_pa, leak_every=0, ticks=5000, noise_pa=20):
     # A pressure held at 20 kPa (leaking 1 Pa every leak_every ticks), read with a noise of up
-    # to noise_pa and, every 97th tick, a spike of spike_pa; then a step to 25 kPa.  Returns
-    # the outputs, and the step's on-time with the one the table gives from the true pressure.
+    # to noise_pa and, every 97th tick, a spike of spike_pa; then a step to 25 kPa, read with a
+    # spike too.  Returns the outputs, and the step's on-time with the one the table gives from
+    # the true pressure.
     plant = Plant(20000)
     noise = Lcg(3)
     outs = []
     for k in range(ticks + 1):
         if leak_every and k % leak_every == 0:
             plant.p -= 1
-        reading = plant.p + noise.below(2 * noise_pa + 1) - noise_pa + (spike_pa if k % 97 == 96 else 0)
+        reading = plant.p + noise.below(2 * noise_pa + 1) - noise_pa + (spike_pa if k % 97 == 96 or k == ticks else 0)
         ref = 20000 if k < ticks else 25000
         want = ctl.lut.on_time_us(plant.p, ref - plant.p)
         if force_full:

@@ -19,13 +19,12 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 from shared.inverse_plus import ALL, OPTION_NAMES
+from sim.bounds import budget_rmse, nominal_rates
 from sim.cache import cached, plant_files
 from sim.evaluate import calibrated_lut, evaluate
 from sim.loop import thinned
-from sim.plugin import die, make_plant
+from sim.plugin import die
 from sim.signals import get, repeat
 from sim.step_search import best_plans, describe_plans, least_rmse, least_ss, plan_changes, spans
 
@@ -107,43 +106,6 @@ def run_all(progress, seeds=()):
             progress(f"[{k}/{len(jobs)}] {job[0]} {job[1]} mm {job[2]} {job[3]} opts={job[4]} -> {what} "
                      f"({time.time() - t0:.0f} s)")
     return out
-
-
-def valve_rates(orifice):
-    """Pressure rate (kPa/s) with one valve fully open, from rest, at 0-60 kPa in 2.5 kPa steps:
-    (pressures, charge rates, discharge rates), measured on the nominal plant."""
-    plant = make_plant(orifice, None, None)
-    ps = [2.5 * k for k in range(25)]
-    rates = {True: [], False: []}
-    for p0 in ps:
-        for charge in (True, False):
-            plant.reset(p0)
-            for _ in range(10):  # the valve opens (delay and stroke)
-                plant.step(1e-3, charge, not charge)
-            a = plant.true_kpa
-            for _ in range(10):
-                plant.step(1e-3, charge, not charge)
-            rates[charge].append(abs(plant.true_kpa - a) / 0.01)
-    return ps, rates[True], rates[False]
-
-
-def jump_bound(openings, orifice=None):
-    """Least RMSE of the dynamic signal followed in `openings` openings, each a sweep of the error
-    across a band J that is sized along the chirp optimally (the sawtooth's J**2 / 12 against
-    the openings it costs).  With orifice=None each opening is an instant jump and costs travel
-    J; with the plant's valve rates v it is a ramp at v against the reference's slope s and
-    covers J v / (v - s), so it costs less where the valve is barely faster.  For g = s (instant)
-    or s (1 - s / v): (integral of g^(2/3))^(3/2) / (openings sqrt(12 T))."""
-    sig = get("dynamic")
-    t = np.arange(0.0, sig.duration_s, 1e-3)
-    ref = np.array([sig(x) for x in t])
-    slope = np.gradient(ref, t)
-    g = np.abs(slope)
-    if orifice is not None:
-        ps, up, down = valve_rates(orifice)
-        v = np.where(slope > 0, np.interp(ref, ps, up), np.interp(ref, ps, down))
-        g = np.where(g < v, g * (1 - g / v), 0.0)  # where the valve cannot keep up, one opening
-    return float(np.trapezoid(g ** (2 / 3), t) ** 1.5 / (openings * (12 * sig.duration_s) ** 0.5))
 
 
 def signal_goals(get_, o, args=None):
@@ -242,8 +204,8 @@ def report(out, seeds=()):
                 figures[f"r_{k}{suffix}{tag}"] = get_("drift", o, "small-step", "inverse-plus", opts, args)["ss_rmse_kpa"]
     large = get("large-step")
     for o, tag in ((0.6, "6"), (0.9, "9")):
-        figures["opt" + tag] = jump_bound(figures["bound" + tag])
-        figures["ramp" + tag] = jump_bound(figures["bound" + tag], o)
+        figures["opt" + tag] = budget_rmse(get("dynamic"), figures["bound" + tag])
+        figures["ramp" + tag] = budget_rmse(get("dynamic"), figures["bound" + tag], nominal_rates(o))
         p, h, inv = (get_("main", o, "large-step", c) for c in ("inverse-plus", "hysteresis", "inverse"))
         # the openings the switch goal leaves other plans (none once inverse-plus has used them)
         extra = min(ANY_EXTRA, max(0, int(1.2 * get_("main", o, "large-step", "oracle")["switches"] + 1e-9)
@@ -281,7 +243,7 @@ def report(out, seeds=()):
                                      f"step's second half uses its share.")
         else:
             figures["room" + tag] = "no plan below hysteresis' RMSE keeps the SS bound."
-    ps, up, down = valve_rates(0.6)
+    ps, up, down = nominal_rates(0.6)
     figures["up6"], figures["down6"] = up[11], down[11]  # at 27.5 kPa, the chirp's middle
     return lines + ["", FINDINGS.format(**figures)]
 

@@ -27,8 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.bounds import budget_rmse, valve_rates
 from sim.cache import ROOT, cached, plant_files
 from sim.plugin import PlantSpecError, die, make_plant
+from sim.signals import get as get_signal
 
 BUILTIN_PLANTS = ("paper-0.35", "paper-0.6", "paper-0.9", "slow-wall-0.6", "slow-wall-0.9")
 PAPER_SIGNALS = ("large-step", "small-step", "dynamic")
@@ -50,9 +52,7 @@ def signal_list(m, first=1, paper=True):
 
 
 def oracle_defined(signal_name):
-    from sim import signals
-
-    sig = signals.get(signal_name)
+    sig = get_signal(signal_name)
     return sig.is_step and min(b - a for a, b, _ in sig.steps) >= ORACLE_MIN_HOLD_S
 
 
@@ -219,7 +219,23 @@ def goals(results, c="inverse-plus"):
                 if m["rmse_kpa"] > min(i["rmse_kpa"], h["rmse_kpa"]) * 1.0001 or m["switches"] > 2 * h["switches"]]
         rows.append((f"chirps: {c} RMSE <= min(inverse, hysteresis) with openings <= 2x hysteresis'",
                      f"{len(chirps) - len(fail)} of {len(chirps)}", not fail, fail))
+        reach = in_reach([(p, s, min(i["rmse_kpa"], h["rmse_kpa"]), 2 * h["switches"]) for _, i, h, p, s in chirps])
+        rows.append(("chirps: within reach of any controller at 2x hysteresis' openings (sim/bounds.py); "
+                     f"where {c} misses", f"{sum(reach.values())} of {len(chirps)}", None,
+                     [f"{p} {s}" for p, s in sorted(reach) if reach[(p, s)] and f"{p} {s}" in fail]))
     return rows
+
+
+def in_reach(chirps):
+    """Per (plant, signal, RMSE to reach, openings allowed): whether the least RMSE of any
+    controller within those openings, at the plant's valve rates, is at or below it."""
+    rates = {}
+    out = {}
+    for p, s, goal, openings in chirps:
+        if p not in rates:
+            rates[p] = valve_rates(make_plant(None, p))
+        out[(p, s)] = budget_rmse(get_signal(s), openings, rates[p]) <= goal
+    return out
 
 
 def report(results, controllers):
@@ -229,7 +245,7 @@ def report(results, controllers):
         lines += ["", "| goal (inverse-plus) | figure | holds | pairs where it fails |", "|---|---|---|---|"]
         for goal, fig, ok, fails in goals(results):
             shown = ", ".join(fails[:8]) + (f" and {len(fails) - 8} more" if len(fails) > 8 else "")
-            lines.append(f"| {goal} | {fig} | {'yes' if ok else 'no'} | {shown} |")
+            lines.append(f"| {goal} | {fig} | {'-' if ok is None else 'yes' if ok else 'no'} | {shown} |")
     return lines
 
 

@@ -1,12 +1,13 @@
 """The reference zoo (sim.signals) and the score across both zoos (sim.zoo)."""
 
 import json
+import math
 import subprocess
 import sys
 
 import pytest
 
-from sim import signals, zoo
+from sim import bounds, signals, zoo
 from tests.conftest import ROOT
 
 
@@ -127,3 +128,39 @@ def test_zoo_command_rejects_bad_input():
     assert r.returncode == 2 and "--noise-seeds" in r.stderr and r.stderr.count("\n") == 1
     r = run("-m", "sim.zoo", "--builtin", "paper-0.7")
     assert r.returncode == 2 and "built-in names" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_the_budget_bound_of_a_moving_reference():
+    sine = signals.Signal("sine", 10.0, 30.0, ss_from_s=5.0, fn=lambda t: 30.0 + 5.0 * math.sin(2 * math.pi * t))
+    assert bounds.budget_rmse(sine, 0) == pytest.approx(5.0 / 2 ** 0.5, rel=1e-3)  # held where it starts
+    # n instant jumps along a sine: (integral of |s|^(2/3))^(3/2) / (n sqrt(12 T)), here in closed form
+    mean_cos = math.gamma(5 / 6) / (math.sqrt(math.pi) * math.gamma(4 / 3))  # the mean of |cos|^(2/3)
+    want = (10.0 * mean_cos * (2 * math.pi * 5.0) ** (2 / 3)) ** 1.5 / (200 * math.sqrt(120))
+    assert bounds.budget_rmse(sine, 200) == pytest.approx(want, rel=1e-3)
+    ps = [2.5 * k for k in range(25)]
+    fast, slow = (ps, [1e4] * 25, [1e4] * 25), (ps, [10.0] * 25, [10.0] * 25)
+    assert bounds.budget_rmse(sine, 200, fast) == pytest.approx(want, rel=0.02)  # a valve far faster: jumps
+    assert bounds.budget_rmse(sine, 200, fast) < bounds.budget_rmse(sine, 200)
+    assert bounds.budget_rmse(sine, 200, slow) < 0.3 * want  # slower than the sine's 31 kPa/s at most times
+    assert bounds.budget_rmse(sine, 400) == pytest.approx(want / 2, rel=1e-3)
+
+
+def test_the_zoo_report_says_which_chirps_no_controller_reaches_within_the_openings():
+    res = {}
+    for p in ("zoo:0",):
+        for s, hyst_n in (("zoo:chirp:1", 0), ("dynamic", 140)):
+            res[(p, s, "hysteresis")] = {"rmse_kpa": 30.0, "switches": hyst_n}
+            res[(p, s, "inverse")] = {"rmse_kpa": 20.0, "switches": 900}
+            res[(p, s, "inverse-plus")] = {"rmse_kpa": 19.0, "switches": 1000}
+    rows = {g.split(";")[0]: (fig, ok, fails) for g, fig, ok, fails in zoo.goals(res)}
+    chirps = rows["chirps: inverse-plus RMSE <= min(inverse, hysteresis) with openings <= 2x hysteresis'"]
+    assert chirps == ("0 of 2", False, ["zoo:0 dynamic", "zoo:0 zoo:chirp:1"])
+    # no openings leave zoo:chirp:1 where it starts (a few kPa, under 20); 280 follow dynamic within 20 kPa
+    reach = rows["chirps: within reach of any controller at 2x hysteresis' openings (sim/bounds.py)"]
+    assert reach == ("2 of 2", None, ["zoo:0 dynamic", "zoo:0 zoo:chirp:1"])
+    res[("zoo:0", "dynamic", "inverse")]["rmse_kpa"] = 0.01
+    res[("zoo:0", "zoo:chirp:1", "inverse")]["rmse_kpa"] = 0.01
+    reach = {g.split(";")[0]: fig for g, fig, _, _ in zoo.goals(res)}
+    assert reach["chirps: within reach of any controller at 2x hysteresis' openings (sim/bounds.py)"] == "0 of 2"
+    text = "\n".join(zoo.report(res, ["hysteresis", "inverse", "inverse-plus"]))
+    assert "| 0 of 2 | - |" in text

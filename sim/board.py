@@ -124,6 +124,7 @@ class VirtualBoard:
         self.swallow = None  # output held back after a raw-mode reboot, until the raw banner
         self.reset_reason = None
         self.plant_t = 0  # plant time, us; continues across reboots
+        self.part = None  # (board time, [(us, pins)]): the millisecond in progress, as far as it went
         self.fault = fault  # an injected sim.faults.Fault, or None
         self.lock = threading.Lock()
         self.stopped = False
@@ -242,21 +243,38 @@ class VirtualBoard:
         """Step every plant from the process's last time to t_us with the pins as given."""
         # The plant steps a millisecond each time the clock crosses one: a one-shot timer splits
         # a sleep at its microsecond, and the parts must not lose the millisecond between them.
+        # A request's pins are those held since the last request: within the millisecond in
+        # progress they held only from then on, and the pins before (self.part, back to the
+        # millisecond's start) step the plant first, so a pulse that a one-shot timer ends inside
+        # a millisecond lets its fraction of that millisecond through (a 2.7 ms pulse is not 2).
         steps = max(0, t_us // 1000 - last_t // 1000) if last_t is not None else 0
+        part = self.part if self.part is not None and last_t is not None and self.part[0] == last_t else None
+        done = part[0] % 1000 if part else 0
+        segs = list(part[1]) if part else []
         w = self.wiring
         chans = w.channels[: len(self.plants)]
         f = self.fault
         skip_us = 0
-        for _ in range(steps):
+        for i in range(steps):
+            ms = segs + [(1000 - done, pins)] if i == 0 else [(1000, pins)]
             for k, (cp, dp, _) in enumerate(chans):
-                c, d = bool(pins >> cp & 1), bool(pins >> dp & 1)
-                if f and k == 0:
-                    c, d = f.valves(c, d)
-                self.plants[k].last = self.plants[k].step(1e-3, c, d)
-                if f and k == 0:
-                    f.plant_step(self.plants[k], 1e-3)
+                for us, held in ms:
+                    if us <= 0:
+                        continue
+                    c, d = bool(held >> cp & 1), bool(held >> dp & 1)
+                    if f and k == 0:
+                        c, d = f.valves(c, d)
+                    self.plants[k].last = self.plants[k].step(us * 1e-6, c, d)
+                    if f and k == 0:
+                        f.plant_step(self.plants[k], us * 1e-6)
             self.plant_t += 1000
             self._record()
+        if last_t is not None:
+            since = t_us // 1000 * 1000
+            if steps:
+                segs, done = [], 0
+            segs.append((t_us - max(since, last_t) if not steps else t_us - since, pins))
+            self.part = (t_us, [(us, h) for us, h in segs if us > 0])
         if f and f.arm(self.plant_t):
             self.log(f"vboard: fault {f.kind} at {self.plant_t / 1e6:.3f} s")
             if f.kind == "loop-stall":
@@ -386,6 +404,7 @@ class VirtualBoard:
                             self.plants, self.plant_t = spec[3], spec[4]
                         elif used > 0:
                             self._step_steady(used, spec[2], self.wiring.channels[: len(self.plants)])
+                        self.part = (since, [(since % 1000, spec[2])])  # held into the ms it left off in
                     ahead = min(BATCH_MS, 2 * ahead) if used >= spec[1] else min(BATCH_MS, 1)
                     last_t = since
                     spec = None

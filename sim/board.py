@@ -269,11 +269,9 @@ class VirtualBoard:
                         f.plant_step(self.plants[k], us * 1e-6)
             self.plant_t += 1000
             self._record()
-        if last_t is not None:
-            since = t_us // 1000 * 1000
-            if steps:
-                segs, done = [], 0
-            segs.append((t_us - max(since, last_t) if not steps else t_us - since, pins))
+        if last_t is not None:  # the millisecond now in progress, as far as t_us
+            start = t_us // 1000 * 1000 if steps else last_t
+            segs = ([] if steps else segs) + [(t_us - start, pins)]
             self.part = (t_us, [(us, h) for us, h in segs if us > 0])
         if f and f.arm(self.plant_t):
             self.log(f"vboard: fault {f.kind} at {self.plant_t / 1e6:.3f} s")

@@ -77,6 +77,12 @@ class Valve:
         self.opening = 0.0  # 0 closed .. 1 fully open
 
     def advance(self, h, cmd):
+        """Step h seconds with the coil commanded cmd; returns the mean opening over the step.
+
+        The armature's pull-in and release fall where they fall inside the step, not on its
+        edges: a pulse's gas varies continuously with its length, as a real valve's does (on
+        the step's edges, every pulse ended on the tick after its close delay, and its change
+        went up in treads of a whole tick's flow)."""
         if cmd != self.cmd:
             if not cmd:
                 held = self.since_edge_s - self.open_delay_s  # energized time past pull-in
@@ -88,16 +94,27 @@ class Valve:
                     self.hold_s = self.close_delay_s
             self.cmd = cmd
             self.since_edge_s = 0.0
-        self.since_edge_s += h
-        if cmd:
-            energized = self.since_edge_s >= self.open_delay_s
-        else:
-            energized = self.since_edge_s < self.hold_s
-        if energized:
-            self.opening = min(1.0, self.opening + h * self.rate)
-        elif self.opening > 0.0:
-            self.opening = max(0.0, self.opening - h * self.rate)
-        return self.opening
+        t0 = self.since_edge_s
+        self.since_edge_s = t1 = t0 + h
+        if cmd:  # energized from the pull-in on: the step's last part
+            if t0 >= self.open_delay_s and self.opening >= 1.0:
+                return 1.0  # held open
+            on = min(h, max(0.0, t1 - max(t0, self.open_delay_s)))
+            return (self._ramp(h - on, -1.0) + self._ramp(on, 1.0)) / h
+        if t0 >= self.hold_s and self.opening <= 0.0:
+            return 0.0  # closed
+        on = min(h, max(0.0, min(t1, self.hold_s) - t0))  # energized until the release: the first part
+        return (self._ramp(on, 1.0) + self._ramp(h - on, -1.0)) / h
+
+    def _ramp(self, tau, way):
+        # The opening's integral over tau seconds of travel one way (clamped at 0 and 1).
+        o0 = self.opening
+        if tau <= 0.0:
+            return 0.0
+        t_end = min(tau, ((1.0 - o0) if way > 0 else o0) / self.rate)  # it stops at the end of its travel
+        o1 = min(1.0, max(0.0, o0 + way * self.rate * t_end))
+        self.opening = o1
+        return 0.5 * (o0 + o1) * t_end + o1 * (tau - t_end)
 
 
 class Plant:

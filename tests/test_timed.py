@@ -74,3 +74,20 @@ def test_the_oracle_times_its_pulse_finer_than_the_tick():
     # whole ms land 0.35 and 0.48 kPa off; the plant's valve resolves a pulse's end to its own
     # thresholds (0.2-0.3 ms here), which leave 0.11
     assert abs(ends[0] - 41.5) < 0.5 * min(abs(e - 41.5) for e in ends[1:])
+
+
+@pytest.mark.parametrize("kpa, from_us, reach", [(10.0, 40000, "zoo:4"), (20.0, 6800, "zoo:4"), (41.0, 3000, None)])
+def test_a_pulse_changes_the_settled_pressure_continuously_with_its_length(kpa, from_us, reach):
+    # The armature's pull-in and release fall inside the plant's steps: 0.1 ms more on-time is
+    # 0.1 ms more gas, not nothing until the next whole tick (the close delay used to end on one,
+    # and a 40 ms charge at zoo:4 went up in treads of 130 Pa a millisecond, 1.3 dead zones).
+    from sim.plugin import make_plant
+
+    plant = make_plant(0.6 if reach is None else None, reach)
+    ends = []
+    for on_us in range(from_us, from_us + 1600, 100):
+        plant.reset(kpa)
+        ends.append(oracle._settled_after(plant, True, on_us, 1e-3, 3000))
+    steps = [b - a for a, b in zip(ends, ends[1:])]
+    assert min(steps) > 0  # every 0.1 ms moves it
+    assert max(steps) < 4 * min(steps)  # and by about as much as the next (the valve's opening bends it)

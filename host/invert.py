@@ -239,7 +239,11 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
         # The smallest change the plan counts as the valve's: below it a pulse moves the
         # pressure by the sensor's noise, and an error that small is no error.
         dead[g] = max(d[0], SHORT_MOVE_PA)
-        inside = pchip(errors, d, t)
+        # Errors below the dead zone hold the on-time of the dead zone's change, not the row's
+        # shortest: the lookup interpolates from that cell to the next one, and from a still
+        # pulse (zoo:15 at 13 kPa: 2.5 ms moved nothing, 3.75 ms 50 Pa, 4 ms 3.3 kPa) it read
+        # every error up to the next column (0.77 kPa) as a pulse that moved nothing.
+        inside = pchip(np.maximum(errors, dead[g]), d, t)
         slope = (t[-1] - t[-2]) / max(d[-1] - d[-2], 1e-3)
         beyond = np.minimum(t[-1] + (errors - d[-1]) * slope, t_max_us)
         cells[g] = np.where(errors <= d[-1], inside, np.maximum(beyond, t[-1]))

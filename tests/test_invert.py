@@ -300,6 +300,20 @@ def test_a_row_that_moved_nothing_below_a_cliff_starts_where_the_next_segment_re
     assert abs(table.cells_us[g, j] - (2750 + 250 * (e - 81) / (357 - 81))) < 15, table.cells_us[g, j]
 
 
+def test_errors_below_the_dead_zone_hold_the_on_time_of_its_change_not_a_still_pulse():
+    # zoo:15's charge at 13 kPa: nothing at 2.5 ms, 50 Pa at 3.75 ms (on the valve's ramp, below
+    # the plan's smallest move), 3.3 kPa at 4 ms.  The lookup interpolates from the cell of the
+    # zero error to the next column: holding 2.5 ms there, it read a 100 Pa error as 2.68 ms,
+    # which moves nothing, and every look fired it again.
+    rows = {2500: -9, 3750: 50, 4000: 3300, 4250: 5800, 6000: 7300}
+    samples = [sample(CHARGE, t, p0, dp) for t, dp in rows.items() for p0 in range(0, 55001, 2500)]
+    table = invert_valve(samples, CHARGE, 1000000)
+    assert np.all(table.dead_zone_pa == SHORT_MOVE_PA)
+    at_dead = 3750 + 250 * (SHORT_MOVE_PA - 50) / (3300 - 50)
+    assert np.all(np.abs(table.cells_us[:, 0] - at_dead) < 15), table.cells_us[:, 0]
+    assert np.all(table.cells_us >= 3750)
+
+
 def test_the_error_axis_is_fine_over_the_changes_of_pulses_shorter_than_the_papers():
     # A valve that opens partly: the change bends over the first milliseconds.  The fine segment
     # spans the largest change under 20 ms, so the table holds the bend; the axis still reaches

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host.plans import SHORT_MOVE_PA
 from sim.bounds import budget_rmse, valve_rates
 from sim.cache import ROOT, cached, plant_files
 from sim.plugin import PlantSpecError, die, make_plant
@@ -209,8 +210,19 @@ def goals(results, c="inverse-plus"):
     small = [(get(p, "small-step", c), get(p, "small-step", "oracle"), p) for p in sorted({p for p, _ in pairs})]
     small = [x for x in small if x[0] and x[1]]
     if small:
-        med = float(np.median([m["ss_rmse_kpa"] / o["ss_rmse_kpa"] for m, o, _ in small]))
-        rows.append((f"small steps: {c} SS RMSE <= 2x the oracle's in the median", f"{med:.2f}", med <= 2.0, []))
+        r = [(m["ss_rmse_kpa"] / o["ss_rmse_kpa"], o["ss_rmse_kpa"], p) for m, o, p in small]
+        med = float(np.median([x for x, _, _ in r]))
+        rows.append((f"small steps: {c} SS RMSE <= 2x the oracle's in the median", f"{med:.2f}", med <= 2.0,
+                     [f"{p} (oracle {o:.4f} kPa)" for x, o, p in sorted(r, key=lambda x: x[1]) if x > 2.0]))
+        # The oracle knows the plant and lands within pascals where nothing relaxes through the
+        # SS window; a table leaves errors within half its smallest change, whose floor is the
+        # plan's smallest move.  Judged where the oracle's own figure is above what that leaves.
+        floor = SHORT_MOVE_PA / 1000 / 12 ** 0.5
+        above = [x for x, o, _ in r if o >= floor]
+        rows.append((f"small steps where the oracle's SS RMSE is at least {floor:.3f} kPa (a table's smallest move, "
+                     f"{SHORT_MOVE_PA / 1000:.1f} kPa, over sqrt 12): {c} / oracle, median, on how many plants",
+                     f"{np.median(above):.2f} on {len(above)} of {len(r)}" if above else f"none of {len(r)}",
+                     None, []))
     chirps = [(get(p, s, c), get(p, s, "inverse"), get(p, s, "hysteresis"), p, s)
               for p, s in pairs if _kind(s) == "chirp"]
     chirps = [x for x in chirps if all(x[:3])]

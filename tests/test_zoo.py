@@ -164,3 +164,17 @@ def test_the_zoo_report_says_which_chirps_no_controller_reaches_within_the_openi
     assert reach["chirps: within reach of any controller at 2x hysteresis' openings (sim/bounds.py)"] == "0 of 2"
     text = "\n".join(zoo.report(res, ["hysteresis", "inverse", "inverse-plus"]))
     assert "| 0 of 2 | - |" in text
+
+
+def test_the_zoo_report_names_the_small_steps_where_the_oracle_lands_below_a_tables_smallest_move():
+    # The oracle knows a deterministic plant and lands within pascals; the report lists the plants
+    # where the goal fails with the oracle's figure, and judges the rest apart.
+    res = {}
+    for p, oracle_ss, plus_ss in (("zoo:0", 0.0001, 0.03), ("zoo:1", 0.05, 0.06), ("zoo:2", 0.1, 0.25)):
+        res[(p, "small-step", "oracle")] = {"rmse_kpa": 1.0, "ss_rmse_kpa": oracle_ss, "switches": 19}
+        res[(p, "small-step", "inverse-plus")] = {"rmse_kpa": 1.0, "ss_rmse_kpa": plus_ss, "switches": 19}
+    rows = zoo.goals(res)
+    (goal,) = [r[1:] for r in rows if r[0].startswith("small steps: inverse-plus SS RMSE <= 2x")]
+    assert goal == ("2.50", False, ["zoo:0 (oracle 0.0001 kPa)", "zoo:2 (oracle 0.1000 kPa)"])
+    (apart,) = [r[1:3] for r in rows if r[0].startswith("small steps where the oracle's SS RMSE is at least 0.029 kPa")]
+    assert apart == ("1.85 on 2 of 3", None)  # zoo:1 1.2x, zoo:2 2.5x

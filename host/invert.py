@@ -15,10 +15,11 @@ interpolation.  The error axis is fine over the changes of the pulses shorter th
 pulses start to move the pressure, a still pulse that moved a little lies on the valve's ramp
 and the line to the first that moved holds; one that moved nothing may sit under a cliff, and
 the row starts where the next segment, drawn back, reaches zero.  The change of the shortest
-on-time, or the plan's smallest move if larger, is the row's dead zone; errors below it keep the
-on-time of that change in the cells (the lookup returns 0 there, and interpolates from them).  Beyond the largest measured change the on-time is
-extrapolated along the last segment, up to the valve maximum; a row whose change stopped
-growing (vented to the floor) answers larger errors with the shortest on-time that gets there.
+on-time, or the plan's smallest move if larger, is the row's dead zone; errors below it keep
+the on-time of that change in the cells (the lookup returns 0 there, and interpolates from
+them).  Beyond the largest measured change the on-time is extrapolated along the last
+segment, up to the valve maximum; a row whose change stopped growing (vented to the floor)
+answers larger errors with the shortest on-time that gets there.
 """
 
 from dataclasses import dataclass

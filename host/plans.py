@@ -72,8 +72,10 @@ SHORT_MOVE_PA = 100  # a settled change this large is the valve's (the sensor's 
 # The shortest pulse that moves is searched to a quarter millisecond: a board times its pulses in
 # hardware to the microsecond, and a valve can go from no change to kilopascals within 1 ms
 # (zoo:15's charge: nothing at 3 ms, 4.3 kPa at 4 ms, so a 4.3 kPa dead zone; 0.25 kPa with this).
-# Two more experiments a valve than whole ms; the simulated valve resolves a pulse's end to its
-# integration step, 0.2-0.3 ms, so a finer search would find nothing there.
+# Two more experiments a valve than whole ms.  The simulated valve lets go to the microsecond
+# (sim/plant.py), so a finer search finds more there: 50 us, across the zoo, took the worst step
+# from 1.41x to 1.05x the oracle's RMSE but the openings on steps from 1.20x to 1.24x its
+# openings (issue #22); not yet taken.
 SHORT_STEP_US = 250
 SHORT_RUNGS_US = (0, 500, 1000, 2000, 4000)  # past the shortest pulse that moves the pressure
 SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::3]  # 0, 10, 25, 40, 55 kPa

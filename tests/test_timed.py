@@ -71,8 +71,8 @@ def test_the_oracle_times_its_pulse_finer_than_the_tick():
     assert charge and on_us % 1000 != 0
     ends = [oracle._settled_after(plant, True, t, 1e-3, 4000) for t in (on_us, on_us // 1000 * 1000,
                                                                         (on_us // 1000 + 1) * 1000)]
-    # whole ms land 0.35 and 0.48 kPa off; the plant's valve resolves a pulse's end to its own
-    # thresholds (0.2-0.3 ms here), which leave 0.11
+    # whole ms land 0.32 and 0.44 kPa off; the oracle's 3.406 ms within 0.003 (the valve lets go
+    # inside the plant's step)
     assert abs(ends[0] - 41.5) < 0.5 * min(abs(e - 41.5) for e in ends[1:])
 
 

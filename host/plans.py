@@ -29,12 +29,13 @@ modelled (without them the estimate was 0.54 of the paper plan run on slow-wall-
 
 Below the paper's 20 ms the fast plan measures the valve as it is: it first finds, for each valve,
 the shortest pulse, to a quarter millisecond, that changes the settled pressure at all (bisection
-on the rig, from wherever the chain is), then adds short rungs from there (0.5, 1, 2 and 4 ms
-past it, where a valve that opens partly makes its change rise fastest, one between those and
-20 ms, and up to two midpoints where neighbouring short rungs' changes differ by more than the
-ladder's gap: zoo:15's charge goes from 0.2 kPa at 3.75 ms to 5 kPa at 4.25), measured at every
-third paper pressure. The table's dead zone is then the valve's true smallest change, not the
-20 ms pulse's.
+on the rig, from wherever the chain is), or to 50 us where that pulse changes it by more than
+twice what counts as a change (the valve opens steeply there), then adds short rungs from there
+(0.5, 1, 2 and 4 ms past it, where a valve that opens partly makes its change rise fastest, one
+between those and 20 ms, and up to two midpoints where neighbouring short rungs' changes differ
+by more than the ladder's gap: zoo:15's charge goes from 0.2 kPa at 3.75 ms to 5 kPa at 4.25),
+measured at every third paper pressure. The table's dead zone is then the valve's true smallest
+change, not the 20 ms pulse's.
 """
 
 import math
@@ -72,11 +73,14 @@ SHORT_MOVE_PA = 100  # a settled change this large is the valve's (the sensor's 
 # The shortest pulse that moves is searched to a quarter millisecond: a board times its pulses in
 # hardware to the microsecond, and a valve can go from no change to kilopascals within 1 ms
 # (zoo:15's charge: nothing at 3 ms, 4.3 kPa at 4 ms, so a 4.3 kPa dead zone; 0.25 kPa with this).
-# Two more experiments a valve than whole ms.  The simulated valve lets go to the microsecond
-# (sim/plant.py), so a finer search finds more there: 50 us, across the zoo, took the worst step
-# from 1.41x to 1.05x the oracle's RMSE but the openings on steps from 1.20x to 1.24x its
-# openings (issue #22); not yet taken.
+# Two more experiments a valve than whole ms.  Where the shortest pulse found so moves more than
+# 2 * SHORT_MOVE_PA, the table's dead zone would be that (zoo:15's charge: 0.03 kPa at 3.75 ms,
+# 3.16 kPa at 4.0 ms), and the search goes on to SHORT_FINE_US (0.26 kPa at 3.80 ms).  Everywhere:
+# 50 us took the worst step from 1.41x to 1.05x the oracle's RMSE, but the step openings from
+# 1.20x to 1.24x the oracle's, on plants whose dead zone was already 0.1-0.2 kPa; only where
+# it is steep: 1.06x and 1.20x (issue #22, 3 noise seeds).
 SHORT_STEP_US = 250
+SHORT_FINE_US = 50  # the search's step where the valve opens steeply
 SHORT_RUNGS_US = (0, 500, 1000, 2000, 4000)  # past the shortest pulse that moves the pressure
 SHORT_PRESSURES_PA = PAPER_PRESSURES_PA[::3]  # 0, 10, 25, 40, 55 kPa
 SHORT_REFINE = 2  # at most this many midpoints between short rungs whose changes differ by > gap_pa
@@ -183,17 +187,23 @@ class FastPlan:
 
     # -- derived state, recomputed from the samples every time -------------------------------
     def _shortest(self, samples, valve):
-        """(found, on_us): the shortest pulse (to SHORT_STEP_US) below the base that moves the settled
-        pressure, or (False, the next on-time to try): bisection over the samples so far."""
-        moved = {}
+        """(found, on_us): the shortest pulse (to SHORT_STEP_US, or SHORT_FINE_US where it moves more
+        than twice SHORT_MOVE_PA) below the base that moves the settled pressure, or (False, the next
+        on-time to try): bisection over the samples so far.  An on-time's jump is its first
+        sample's: the short rungs measure the found one again at other pressures, and a larger
+        change there must not reopen the search."""
+        moved, jump = {}, {}
         for s in _own(samples, valve):
             if s.on_us < self.base[0]:
                 moved[s.on_us] = moved.get(s.on_us, False) or abs(s.dp_pa) > SHORT_MOVE_PA
+                jump.setdefault(s.on_us, abs(s.dp_pa))
         lo = max([t for t, m in moved.items() if not m], default=0)
         hi = min([t for t, m in moved.items() if m and t > lo], default=self.base[0])
-        if hi - lo <= SHORT_STEP_US:
+        step = SHORT_STEP_US if jump.get(hi, 0) <= 2 * SHORT_MOVE_PA else SHORT_FINE_US
+        if hi - lo <= step:
             return True, hi
-        return False, (lo + hi) // 2 // SHORT_STEP_US * SHORT_STEP_US
+        mid = (lo + hi) // 2 // SHORT_STEP_US * SHORT_STEP_US  # on the coarse grid while it splits
+        return False, mid if lo < mid < hi else (lo + hi) // 2 // SHORT_FINE_US * SHORT_FINE_US
 
     def _short_rungs(self, samples, valve):
         """The rungs below the base: the shortest pulse that moves, rungs past it, and midpoints

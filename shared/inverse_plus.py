@@ -22,7 +22,9 @@
 #             (_base).  An error inside the dead zone but past half of it gets the shortest
 #             pulse, which lands nearer (|e - z| < |e|), on a step or a look at a reference that
 #             moved, not on a moving reference's rows (_nearer): across the zoo's creeps 36
-#             pairs better, 16 worse.
+#             pairs better, 16 worse.  No pulse goes against rows still coming (small steps
+#             within a settle time) while the pressure is less than twice the resolution ahead
+#             of them (_ahead_of_rows): the rows close that error themselves.
 #   TRACK     reference moves below JUMP_PA per tick are not steps but a slope (a chirp does
 #             not fire every tick).  On a moving reference, every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference
@@ -277,7 +279,8 @@ class InversePlus(Windowed):
         self.leading = False  # the pulse under way aims ahead of the rows ...
         self.lead_until = 0  # ... and re-aims at the reference if none comes by this tick
         self.rows = False  # the reference has made a small step since reset ...
-        self.row_at = 0  # ... last at this tick
+        self.row_at = 0  # ... last at this tick ...
+        self.row_up = False  # ... upwards
 
     # -- settle detection, learning, adaptation ------------------------------------------------
     def _block(self, now_us, p_pa):
@@ -391,6 +394,8 @@ class InversePlus(Windowed):
 
     # -- firing ---------------------------------------------------------------------------
     def _fire(self, now_us, p_pa, err, step):
+        if self.opts & RESIDUAL and self._ahead_of_rows(now_us, p_pa, err):
+            return False
         lut = self.lut
         on_us = lut.on_time_us(p_pa, err)
         if on_us <= 0:
@@ -419,6 +424,14 @@ class InversePlus(Windowed):
         self.pulses += 1
         self.fresh = False
         return True
+
+    def _ahead_of_rows(self, now_us, p_pa, err):
+        # The pressure is ahead of rows still coming its way (a small step within a settle time,
+        # the other way from err) by less than twice the resolution: the rows close that error
+        # as they come, and a pulse against them would be undone by the next one with them
+        # (zoo:25 on a creep fired a discharge after every charge).
+        return (self.rows and ticks_diff(now_us, self.row_at) < self.lut.settle_us
+                and (err > 0) != self.row_up and not self._far(p_pa, err))
 
     def _nearer(self, p_pa, err, step):
         # An error inside the dead zone: the shortest pulse, where it lands nearer than none.
@@ -738,6 +751,7 @@ class InversePlus(Windowed):
         row = self.rows and ticks_diff(now_us, self.row_at) < self.lut.settle_us
         self.rows = True
         self.row_at = now_us
+        self.row_up = d > 0
         if not row and self.phase == _RELAX and not self.settled_ok and not self.timer.state:
             # A small step while the last pulse still relaxes to an end not yet known: the
             # reading would aim it from the wrong place; the residual look, due once that end

@@ -6,7 +6,7 @@ import numpy as np
 
 from host.invert import E_AXIS, FINE_STEPS, SECANT_PA, SPAN_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
 from host.plans import (ESTIMATE_EVERY, PAPER_PRESSURES_PA, RIG_TIME_RATIO, SEEK_EVERY, SHORT_MOVE_PA,
-                        SHORT_PRESSURES_PA, SHORT_REFINE, SHORT_RUNGS_US, SHORT_STEP_US, FastPlan, PaperPlan)
+                        SHORT_FINE_US, SHORT_PRESSURES_PA, SHORT_REFINE, SHORT_RUNGS_US, SHORT_STEP_US, FastPlan, PaperPlan)
 from host.rig import Sample
 from shared.experiment import CLIPPED
 from shared.valves import CHARGE, DISCHARGE
@@ -136,31 +136,32 @@ def opening(on_us):
 
 
 def snapping(on_us):
-    # A little from 3.3 ms, open at once from 3.8 ms: the change jumps kilopascals within half a
-    # millisecond (zoo:15's charge: 0.2 kPa at 3.75 ms, 5 kPa at 4.25).
-    return 0 if on_us < 3300 else 3 * on_us if on_us < 3800 else on_us + 150000
+    # A little (0.15 kPa) from 3.3 ms, open at once from 3.8 ms: the change jumps kilopascals
+    # within half a millisecond (zoo:15's charge: 0.2 kPa at 3.75 ms, 5 kPa at 4.25).
+    return 0 if on_us < 3300 else 3 * on_us // 2 if on_us < 3800 else on_us + 150000
 
 
-def test_a_fast_plan_finds_the_shortest_pulse_that_moves_to_a_quarter_millisecond():
+def test_a_fast_plan_finds_the_shortest_pulse_that_moves_to_50_us_where_it_moves_kilopascals():
+    # The coarse search's step (a quarter millisecond) would leave a dead zone of kilopascals.
     plan, rig, samples = FastPlan(900000, budget=300, time_ratio=None), ValveToyRig(opening), []
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
     for valve in (CHARGE, DISCHARGE):
         found, t = plan._shortest(samples, valve)
-        assert found and 3300 <= t < 3300 + SHORT_STEP_US, (valve, t)
+        assert found and 3300 <= t < 3300 + SHORT_FINE_US, (valve, t)
         rungs = plan._short_rungs(samples, valve)
         assert rungs[:len(SHORT_RUNGS_US)] == [t + k for k in SHORT_RUNGS_US]
         assert all(r < 20000 for r in rungs)
 
 
 def test_a_fast_plan_adds_a_short_rung_where_the_valve_snaps_open():
-    plan, rig, samples = FastPlan(900000, budget=400, time_ratio=None), ValveToyRig(snapping), []
+    plan, rig, samples = FastPlan(900000, budget=500, time_ratio=None), ValveToyRig(snapping), []
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
     found, t = plan._shortest(samples, CHARGE)
-    assert found and 3300 <= t < 3300 + SHORT_STEP_US, t
+    assert found and 3300 <= t < 3300 + SHORT_STEP_US, t  # 0.15 kPa: a quarter millisecond will do
     rungs = plan._short_rungs(samples, CHARGE)
-    assert t + SHORT_STEP_US in rungs  # the midpoint of t (0.3 kPa) and t + 0.5 ms (5 kPa)
+    assert t + SHORT_STEP_US in rungs  # the midpoint of t (0.15 kPa) and t + 0.5 ms (5 kPa)
     assert len(rungs) <= len(SHORT_RUNGS_US) + 1 + SHORT_REFINE
     assert all(r % SHORT_STEP_US == 0 for r in rungs), rungs
     measured = {s.on_us for s in samples if s.valve == CHARGE}

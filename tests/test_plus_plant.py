@@ -226,3 +226,27 @@ def test_step_search_cli_rejects_an_orifice_without_a_plant_file():
                          capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.strip().splitlines() == [
         "error: orifice_mm=0.7 has no paper plant file; choose one of 0.35, 0.6, 0.9"]
+
+
+@pytest.mark.parametrize("row_pa, row_ms", [(27, 250), (10, 20)])
+def test_on_a_slow_creep_up_no_discharge_undoes_the_last_charge(nominal_blob, row_pa, row_ms):
+    # A reference creeping up in small rows (zoo:creep's drifts: 0.1 kPa/s in rows of 27 Pa, and
+    # 0.5 kPa/s in rows of 10 Pa).  A charge lands ahead of the rows by up to its dead zone, and
+    # the rows close that error themselves; a discharge against them was undone by the next
+    # charge (before: 10 charges and 10 discharges in 20 s, and 107 and 100).
+    plant = Plant(0.9)
+    plant.reset(30.0)
+    ctl = make("inverse-plus", config({}), Lut(bytearray(nominal_blob)))
+    sensed, now, last, opened, se = 30.0, 0, 0, {1: 0, 2: 0}, 0
+    for k in range(20000):
+        ref = 30000 + row_pa * (k // row_ms)
+        bits = ctl.update(now, int(sensed * 1000), ref)
+        if bits and bits != last:
+            opened[bits] += 1
+        last = bits
+        sensed = plant.step(1e-3, bits == 1, bits == 2)
+        now += 1000
+        se += (plant.true_kpa * 1000 - ref) ** 2
+    zone = ctl.lut.resolution_pa(ref, 1)
+    assert opened[2] == 0 and 1 <= opened[1] <= 8, opened
+    assert (se / 20000) ** 0.5 < 1.5 * zone  # within the table's smallest charge, as it can be

@@ -179,13 +179,16 @@ def test_a_small_step_while_the_last_pulse_relaxes_waits_for_its_end():
     assert abs(plant.settled() - 26500) < ctl.lut.resolution_pa(26500, 1)
 
 
-def test_residual_follows_a_staircase_ramp_as_closely_as_the_papers_controller():
+def test_residual_follows_a_staircase_ramp_about_as_closely_as_the_papers_controller():
     # A ramp written as 100 Pa rows every 10 ms: each row is a small step while the last pulse
     # relaxes.  Deferring each to the residual look left the ramp 3.6 kPa behind on average.
+    # The paper's controller see-saws up it (a discharge after each charge); with no pulse
+    # against the rows the mean error is 12 % more (the pressure waits ahead for the rows) for
+    # 6 pulses instead of 20.
     def ramp(k):
         return 20000 if k < 10 else min(30000, 20000 + 100 * ((k - 10) // 10))
 
-    lag = []
+    lag, pulses = [], []
     for opts in (0, RESIDUAL, DEFAULT):
         ctl = plus(opts)
         plant = RelaxingPlant(20000, 100, 300)
@@ -195,7 +198,9 @@ def test_residual_follows_a_staircase_ramp_as_closely_as_the_papers_controller()
             err += abs(ramp(k) - plant.p)
             now = ticks_add(now, TICK)
         lag.append(err // 1010)
-    assert lag[1] <= lag[0] * 11 // 10 and lag[2] <= lag[0] * 11 // 10, lag
+        pulses.append(ctl.pulses)
+    assert lag[1] <= lag[0] * 6 // 5 and lag[2] <= lag[0] * 6 // 5, lag
+    assert 2 * pulses[1] <= pulses[0] and 2 * pulses[2] <= pulses[0], pulses
 
 
 def test_residual_closes_a_charge_short_of_the_ceiling_and_tops_up_from_there():

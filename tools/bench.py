@@ -395,7 +395,9 @@ def held_out_section():
             f"--signals {HELD_SIGNALS} --first-signal {HELD_FIRST_SIGNAL} --no-paper-signals --noise-seeds "
             f"{NOISE_SEEDS}`. Plants: {plants[0]} .. {plants[-1]}, each on {NOISE_SEEDS} noise seeds as above; "
             f"references: {', '.join(sigs)}. "
-            "The controllers were changed and judged on the zoo above only; these check that what was "
+            "The controllers were changed and judged on the zoo above, except one rule found on a pair here "
+            "(inverse-plus fires no pulse against a creep's rows: held-out zoo:25 on zoo:creep:4 see-sawed), "
+            "so the creeps here are not held out for that rule; these check that what was "
             "measured there carries over.", ""] + zoo.report(results, zoo.CONTROLLERS) + [""]
 
 

@@ -23,8 +23,9 @@
 #             pulse, which lands nearer (|e - z| < |e|), on a step or a look at a reference that
 #             moved, not on a moving reference's rows (_nearer): across the zoo's creeps 36
 #             pairs better, 16 worse.  No pulse goes against rows still coming (small steps
-#             within a settle time) while the pressure is less than twice the resolution ahead
-#             of them (_ahead_of_rows): the rows close that error themselves.
+#             within a settle time of each other) while the pressure is less than twice the
+#             resolution ahead of them (_ahead_of_rows): the rows close that error themselves,
+#             and the look fires it if they stop within a settle time.
 #   TRACK     reference moves below JUMP_PA per tick are not steps but a slope (a chirp does
 #             not fire every tick).  On a moving reference, every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference
@@ -279,8 +280,8 @@ class InversePlus(Windowed):
         self.leading = False  # the pulse under way aims ahead of the rows ...
         self.lead_until = 0  # ... and re-aims at the reference if none comes by this tick
         self.rows = False  # the reference has made a small step since reset ...
-        self.row_at = 0  # ... last at this tick ...
-        self.row_up = False  # ... upwards
+        self.row_at = 0  # ... last at this tick
+        self.row_dir = 0  # a row's direction (1 up, -1 down), 0 after a small step that is none
 
     # -- settle detection, learning, adaptation ------------------------------------------------
     def _block(self, now_us, p_pa):
@@ -395,6 +396,7 @@ class InversePlus(Windowed):
     # -- firing ---------------------------------------------------------------------------
     def _fire(self, now_us, p_pa, err, step):
         if self.opts & RESIDUAL and self._ahead_of_rows(now_us, p_pa, err):
+            self.residual_due = True  # the look fires it if the rows stop short
             return False
         lut = self.lut
         on_us = lut.on_time_us(p_pa, err)
@@ -426,12 +428,12 @@ class InversePlus(Windowed):
         return True
 
     def _ahead_of_rows(self, now_us, p_pa, err):
-        # The pressure is ahead of rows still coming its way (a small step within a settle time,
-        # the other way from err) by less than twice the resolution: the rows close that error
-        # as they come, and a pulse against them would be undone by the next one with them
-        # (zoo:25 on a creep fired a discharge after every charge).
-        return (self.rows and ticks_diff(now_us, self.row_at) < self.lut.settle_us
-                and (err > 0) != self.row_up and not self._far(p_pa, err))
+        # The pressure is ahead of rows still coming its way (the last small step a row, within
+        # a settle time, the other way from err) by less than twice the resolution: the rows
+        # close that error as they come, and a pulse against them would be undone by the next
+        # one with them (zoo:25 on a creep fired a discharge after every charge).
+        return (self.row_dir != 0 and ticks_diff(now_us, self.row_at) < self.lut.settle_us
+                and (err > 0) != (self.row_dir > 0) and not self._far(p_pa, err))
 
     def _nearer(self, p_pa, err, step):
         # An error inside the dead zone: the shortest pulse, where it lands nearer than none.
@@ -751,7 +753,7 @@ class InversePlus(Windowed):
         row = self.rows and ticks_diff(now_us, self.row_at) < self.lut.settle_us
         self.rows = True
         self.row_at = now_us
-        self.row_up = d > 0
+        self.row_dir = (1 if d > 0 else -1) if row else 0
         if not row and self.phase == _RELAX and not self.settled_ok and not self.timer.state:
             # A small step while the last pulse still relaxes to an end not yet known: the
             # reading would aim it from the wrong place; the residual look, due once that end

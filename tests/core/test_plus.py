@@ -823,3 +823,20 @@ def test_the_quiet_window_changes_no_output():
         assert all_full == len(want)
         assert outs == want and learnt == want_learnt, (name, opts, settle_ms)
         assert full < len(want) // 2, (name, opts, settle_ms, full)  # most ticks were quiet
+
+
+def test_an_error_left_against_rows_that_stop_is_corrected_once_they_are_a_settle_time_old():
+    # Two small steps up 0.1 s apart (a row), with the pressure knocked 1 kPa above them: the
+    # row leaves the error to the rows that would follow, and when none comes, the look
+    # discharges once the row is a settle time old (SETTLE_MS).
+    ctl = plus(DEFAULT)
+    plant = Plant(20000)
+    ref = lambda k: 20000 if k < 2000 else 20050 if k < 2100 else 20100  # noqa: E731
+    outs = run(ctl, plant, ref, 2050)
+    assert DISCHARGE not in outs
+    plant.p += 1000
+    outs = run(ctl, plant, lambda k: ref(k + 2050), 100, start=2050 * TICK)
+    assert DISCHARGE not in outs[60:]  # the row came at 2100: nothing against it yet
+    outs = run(ctl, plant, lambda k: 20100, SETTLE_MS + 500, start=2150 * TICK)
+    first = outs.index(DISCHARGE) + 2150  # the tick it opens
+    assert 2100 + SETTLE_MS <= first <= 2100 + SETTLE_MS + 20, first

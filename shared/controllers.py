@@ -8,7 +8,7 @@ from shared.inverse import PERIOD_US, Inverse
 from shared.inverse_plus import ALL, AUTO, DEFAULT, InversePlus
 from shared.safety import OK, Safety
 from shared.valves import CLOSED
-from shared.window import hold, shut, until, window
+from shared.window import hold, shut, small_moves, until, window
 from shared.windowed import Windowed
 
 NAMES = ("off", "hysteresis", "inverse", "inverse-plus")
@@ -33,6 +33,7 @@ class Off(Windowed):
     def __init__(self, safety):
         self.safety = safety
         self.q = window()  # the ticks on which update() changes nothing (shared/window.py)
+        small_moves(self.q, 1 << 29)  # whatever the reference does: off follows none
 
     def reset(self):
         shut(self.q)

@@ -10,11 +10,21 @@ from tests.targets import needs_micropython
 from tests.vboard import run
 
 
-@needs_micropython
-def test_board_cost_json():
-    r = run([sys.executable, "tools/board_cost.py", "--json", "--ticks", "400"], timeout=600)
+def board_cost(*args):
+    r = run([sys.executable, "tools/board_cost.py", "--json", "--ticks", "400", *args], timeout=600)
     assert r.returncode == 0, r.stderr
-    res = json.loads(r.stdout)
+    return json.loads(r.stdout)
+
+
+@pytest.fixture(scope="module")
+def on_steps():
+    return board_cost()
+
+
+@needs_micropython
+def test_board_cost_json(on_steps):
+    res = on_steps
+    assert res["reference"] == "steps"
     names = ["off", "hysteresis", "inverse", "inverse-plus"]
     for key in ("unix_us", "instructions", "rp2040_us"):
         assert sorted(res[key]) == ["1", "4"] and all(sorted(res[key][c]) == sorted(names) for c in "14")
@@ -32,6 +42,26 @@ def test_board_cost_json():
         pytest.skip("no valgrind: instructions are not counted")
 
 
+@needs_micropython
+def test_a_reference_with_a_new_value_every_tick_costs_the_table_controllers_a_full_update_each(on_steps):
+    res = board_cost("--reference", "triangle")
+    assert res["reference"] == "triangle"
+    if not shutil.which("valgrind"):
+        pytest.skip("no valgrind: instructions are not counted")
+    tri, steps = res["instructions"], on_steps["instructions"]
+    for c in "14":
+        # inverse fires and inverse-plus re-aims on every row: several times the instructions
+        assert tri[c]["inverse-plus"] > 3 * steps[c]["inverse-plus"]
+        assert tri[c]["inverse"] > 2 * steps[c]["inverse"]
+        # off follows no reference: its window holds through every row
+        assert tri[c]["off"] < 1.1 * steps[c]["off"]
+
+
 def test_board_cost_refuses_a_tiny_run():
     r = run([sys.executable, "tools/board_cost.py", "--ticks", "3"])
     assert r.returncode == 2 and "--ticks must be at least 50" in r.stderr
+
+
+def test_board_cost_refuses_an_unknown_reference():
+    r = run([sys.executable, "tools/board_cost.py", "--reference", "sine"])
+    assert r.returncode == 2 and "invalid choice: 'sine'" in r.stderr

@@ -321,6 +321,7 @@ def board_cost_section():
     if not find("micropython"):
         return ["## The tick on a Pico", "", "(no MicroPython unix port on this platform)", ""]
     res = board_cost.measure()
+    by_ref = {"steps": res, **{r: board_cost.measure(reference=r) for r in board_cost.REFERENCES if r != "steps"}}
     return ["## The tick on a Pico (tools/board_cost.py)", "",
             "`python tools/board_cost.py`: `Board.step` on a fake machine under the unix port, built as `make flash` "
             "builds it for a board (mpy-cross bytecode, the tick's modules as viper code, here for x64), 1 channel on "
@@ -328,6 +329,10 @@ def board_cost_section():
             f"callgrind (a long run less a short one), and the RP2040 estimate: {res['estimate']} (the bytecode "
             "factor is fitted to the rp2 emulator's figures of issue #23, the viper one read from the code sizes; "
             "tools/board_cost.py gives both).", ""] + board_cost.table(res) + [
+            "", "The same per reference (`--reference`): steps every 500 ms (above), a creep in 10 Pa rows every "
+            "20 ms, and a triangle with a new value every tick, as a sequence of 1 ms rows or a chirp gives it. "
+            "A reference that moves runs a controller's full update on each of its rows, so the mean tick "
+            "rises with the rows' rate:", ""] + board_cost.reference_table(by_ref) + [
             "", "How the tick is built, and how its cost came down from the emulator's 849 / 3237 us (1 / 4 channels "
             "of inverse-plus, before issue #23): docs/firmware.md, \"The tick on a Pico\".", ""]
 

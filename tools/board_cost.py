@@ -1,9 +1,10 @@
 """What the firmware's loop tick costs on a Pico, without a Pico.
 
-    python tools/board_cost.py [--json] [--ticks N]
+    python tools/board_cost.py [--json] [--ticks N] [--reference steps|creep|triangle]
 
 Runs the firmware's Board.step (tools/board_tick.py: 1 channel on an analog sensor, 4 on I2C
-sensors, each controller, a reference stepping every 500 ms) under the MicroPython unix port, as
+sensors, each controller, a reference stepping every 500 ms, or creeping in 10 Pa rows every
+20 ms, or a triangle with a new value every tick) under the MicroPython unix port, as
 `make flash` builds it for a board (host/flash.build: mpy-cross bytecode, and the tick's modules
 as viper code, here for x64), and reports, per tick: wall-clock microseconds on this machine, x86
 instructions executed (valgrind's callgrind, where it is installed: the difference of a short and
@@ -49,6 +50,7 @@ from host.toolchain import find  # noqa: E402
 
 CONTROLLERS = ("off", "hysteresis", "inverse", "inverse-plus")
 CHANNELS = (1, 4)
+REFERENCES = ("steps", "creep", "triangle")  # tools/board_tick.py
 RP2040_NS_PER_INSTRUCTION = 9.75
 RP2040_NS_PER_NATIVE = 14.0
 SERIAL_POLL_US = 59.0
@@ -66,7 +68,8 @@ def _native(out_file):
 
 def _run(board, args, valgrind=False):
     with tempfile.TemporaryDirectory(prefix="pneu-tick-") as flash:
-        cmd = [find("micropython"), "tools/board_tick.py", *map(str, args), flash]
+        *head, reference = args
+        cmd = [find("micropython"), "tools/board_tick.py", *map(str, head), flash, reference]
         out_file = os.path.join(flash, "callgrind.out")
         if valgrind:
             cmd = [shutil.which("valgrind"), "--tool=callgrind", f"--callgrind-out-file={out_file}"] + cmd
@@ -83,28 +86,29 @@ def _run(board, args, valgrind=False):
     return fields
 
 
-def instructions_per_tick(board, channels, controller, ticks):
+def instructions_per_tick(board, channels, controller, ticks, reference="steps"):
     """(all, viper code's) x86 instructions per tick: a long run less a short one."""
-    short = _run(board, (channels, controller, ticks // 5), valgrind=True)
-    long = _run(board, (channels, controller, ticks), valgrind=True)
+    short = _run(board, (channels, controller, ticks // 5, reference), valgrind=True)
+    long = _run(board, (channels, controller, ticks, reference), valgrind=True)
     n = ticks - ticks // 5
     return (long["instructions"] - short["instructions"]) / n, (long["native"] - short["native"]) / n
 
 
-def measure(ticks=2500, wall_ticks=5000, workers=2):
+def measure(ticks=2500, wall_ticks=5000, workers=2, reference="steps", controllers=CONTROLLERS):
     """{"unix_us", "instructions", "rp2040_us", "native_instructions", "polls_per_tick", "i2c_reads_per_tick"},
-    each {"1"|"4": {controller: value}}."""
+    each {"1"|"4": {controller: value}}, on one of REFERENCES."""
     if not find("micropython"):
         raise SystemExit("error: no MicroPython unix port (make venv installs it)")
     if not find("mpy-cross"):
         raise SystemExit("error: no mpy-cross (make venv installs it)")
     callgrind = shutil.which("valgrind") is not None
-    jobs = [(c, k) for c in CHANNELS for k in ("none",) + CONTROLLERS]
+    jobs = [(c, k) for c in CHANNELS for k in ("none",) + tuple(controllers)]
     with tempfile.TemporaryDirectory(prefix="pneu-board-") as tmp:
         board = build(Path(tmp) / "board", arch=local_arch())  # what make flash installs, for this machine
-        wall = {j: _run(board, (j[0], j[1], wall_ticks)) for j in jobs}  # one at a time: wall clock is noisy
+        wall = {j: _run(board, (j[0], j[1], wall_ticks, reference)) for j in jobs}  # one at a time: wall clock is noisy
         with ThreadPoolExecutor(workers) as pool:
-            instr = (dict(zip(jobs, pool.map(lambda j: instructions_per_tick(board, j[0], j[1], ticks), jobs)))
+            instr = (dict(zip(jobs, pool.map(lambda j: instructions_per_tick(board, j[0], j[1], ticks, reference),
+                                             jobs)))
                      if callgrind else {})
     out = {"unix_us": {}, "instructions": {}, "rp2040_us": {}, "native_instructions": {}, "polls_per_tick": {},
            "i2c_reads_per_tick": {}}
@@ -113,7 +117,7 @@ def measure(ticks=2500, wall_ticks=5000, workers=2):
         for name in out:
             out[name][key] = {}
         base_us = float(wall[(c, "none")]["us_per_tick"])
-        for k in CONTROLLERS:
+        for k in controllers:
             us = float(wall[(c, k)]["us_per_tick"]) - base_us
             polls = float(wall[(c, k)]["polls_per_tick"])
             reads = float(wall[(c, k)]["i2c_reads_per_tick"])
@@ -135,6 +139,7 @@ def measure(ticks=2500, wall_ticks=5000, workers=2):
                        f"{RP2040_NS_PER_NATIVE} ns + {SERIAL_POLL_US:g} us per serial poll + "
                        f"{I2C_READ_US:g} us per I2C read"
                        if callgrind else f"no valgrind: unix-port wall clock x {WALL_FACTOR:g}")
+    out["reference"] = reference
     return out
 
 
@@ -143,10 +148,10 @@ def table(res):
              "| serial polls, I2C reads per tick | RP2040 estimate | goal |", "|---|---|---|---|---|---|---|---|"]
     for c in CHANNELS:
         key = str(c)
-        for k in CONTROLLERS:
+        for k in res["rp2040_us"][key]:
             n = res["instructions"][key][k]
             native = res["native_instructions"][key][k]
-            goal = f"<= {GOALS_US[c]:.0f} us" if k == "inverse-plus" else ""
+            goal = f"<= {GOALS_US[c]:.0f} us" if k == "inverse-plus" and res["reference"] == "steps" else ""
             lines.append(f"| {c} | {k} | {res['unix_us'][key][k]:.1f} | {n if n is not None else '-'} | "
                          f"{native if native is not None else '-'} | "
                          f"{res['polls_per_tick'][key][k]:g}, {res['i2c_reads_per_tick'][key][k]:g} | {res['rp2040_us'][key][k]} us | "
@@ -154,14 +159,26 @@ def table(res):
     return lines
 
 
+def reference_table(by_reference):
+    """RP2040 estimates per reference ({reference: measure(...)}), a row per reference and channel count."""
+    names = [k for k in CONTROLLERS if all(k in r["rp2040_us"]["1"] for r in by_reference.values())]
+    lines = ["| reference | channels | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    for ref, res in by_reference.items():
+        for c in CHANNELS:
+            lines.append(f"| {ref} | {c} | " + " | ".join(f"{res['rp2040_us'][str(c)][k]} us" for k in names) + " |")
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--ticks", type=int, default=2500, help="ticks of the long callgrind run (default 2500)")
+    ap.add_argument("--reference", choices=REFERENCES, default="steps",
+                    help="what the channels follow (default steps; tools/board_tick.py)")
     args = ap.parse_args(argv)
     if args.ticks < 50:
         ap.error("--ticks must be at least 50")
-    res = measure(args.ticks, wall_ticks=max(args.ticks, 500))
+    res = measure(args.ticks, wall_ticks=max(args.ticks, 500), reference=args.reference)
     if args.json:
         print(json.dumps(res))
     else:

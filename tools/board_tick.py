@@ -1,7 +1,10 @@
 # The firmware's loop tick on a fake machine, for tools/board_cost.py (run by the unix port):
-#     MICROPYPATH=.:.frozen micropython tools/board_tick.py CHANNELS CONTROLLER TICKS DIR
+#     MICROPYPATH=.:.frozen micropython tools/board_tick.py CHANNELS CONTROLLER TICKS DIR [REFERENCE]
 # Boots 1 channel (analog sensor, the default config) or 4 (I2C sensors: an RP2040 has three ADC
-# inputs), runs TICKS of Board.step on a reference that steps every 500 ms, and prints the wall
+# inputs), runs TICKS of Board.step on a reference (REFERENCE): "steps" (the default) between 15 and
+# 30 kPa every 500 ms, "creep" up from 15 kPa in rows of 10 Pa every 20 ms (zoo:creep's fastest
+# drift), or "triangle" between 15 and 25 kPa at 1 Hz, a new value every tick (a chirp or a
+# ramp streamed at 1 kHz), and prints the wall
 # microseconds per tick, median of 5 blocks.  CONTROLLER "none" runs the same loop without the
 # board (the fake plant alone), the baseline that board_cost.py subtracts.  DIR is an empty
 # directory of this run's own, the board's flash (runs under valgrind may go in parallel).  It also prints how
@@ -94,6 +97,7 @@ class CountingSerial(FakeSerial):
 
 def main():
     channels, controller, ticks = int(sys.argv[1]), sys.argv[2], int(sys.argv[3])
+    reference = sys.argv[5] if len(sys.argv) > 5 else "steps"
     world = Tank()
     board = None
     if controller != "none":
@@ -116,7 +120,13 @@ def main():
         t0 = time.ticks_us()
         for k in range(per):
             if board is not None:
-                ref = 30000 if (world.t // 500000) % 2 else 15000
+                ms = world.t // 1000
+                if reference == "creep":
+                    ref = 15000 + 10 * (ms // 20)
+                elif reference == "triangle":
+                    ref = 15000 + 20 * (ms % 500 if ms % 1000 < 500 else 500 - ms % 500)
+                else:
+                    ref = 30000 if (ms // 500) % 2 else 15000
                 for ch in board.channels:
                     ch.reference.ref_pa = ref
                 board.step(world.t)

@@ -66,17 +66,17 @@ def _native(out_file):
                for m in re.finditer(r"^\s*([\d,]+) \([^)]*\)\s+\?\?\?:0x[0-9a-f]+ ", r.stdout, re.M))
 
 
-def _run(board, args, valgrind=False):
+def _run(board, channels, controller, ticks, reference, valgrind=False):
+    args = [str(channels), controller, str(ticks)]
     with tempfile.TemporaryDirectory(prefix="pneu-tick-") as flash:
-        *head, reference = args
-        cmd = [find("micropython"), "tools/board_tick.py", *map(str, head), flash, reference]
+        cmd = [find("micropython"), "tools/board_tick.py", *args, flash, reference]
         out_file = os.path.join(flash, "callgrind.out")
         if valgrind:
             cmd = [shutil.which("valgrind"), "--tool=callgrind", f"--callgrind-out-file={out_file}"] + cmd
         r = subprocess.run(cmd, cwd=ROOT, env=dict(os.environ, MICROPYPATH=f"{board}:{ROOT}:.frozen"),
                            capture_output=True, text=True)
         if r.returncode != 0:
-            raise SystemExit(f"error: tools/board_tick.py {' '.join(map(str, args))} failed: "
+            raise SystemExit(f"error: tools/board_tick.py {' '.join(args)} {reference} failed: "
                              f"{(r.stdout + r.stderr).strip().splitlines()[-1:]}")
         fields = dict(line.split(" ", 1) for line in r.stdout.splitlines() if " " in line)
         if valgrind:
@@ -86,15 +86,15 @@ def _run(board, args, valgrind=False):
     return fields
 
 
-def instructions_per_tick(board, channels, controller, ticks, reference="steps"):
+def instructions_per_tick(board, channels, controller, ticks, reference):
     """(all, viper code's) x86 instructions per tick: a long run less a short one."""
-    short = _run(board, (channels, controller, ticks // 5, reference), valgrind=True)
-    long = _run(board, (channels, controller, ticks, reference), valgrind=True)
+    short = _run(board, channels, controller, ticks // 5, reference, valgrind=True)
+    long = _run(board, channels, controller, ticks, reference, valgrind=True)
     n = ticks - ticks // 5
     return (long["instructions"] - short["instructions"]) / n, (long["native"] - short["native"]) / n
 
 
-def measure(ticks=2500, wall_ticks=5000, workers=2, reference="steps", controllers=CONTROLLERS):
+def measure(ticks=2500, wall_ticks=5000, workers=2, reference="steps"):
     """{"unix_us", "instructions", "rp2040_us", "native_instructions", "polls_per_tick", "i2c_reads_per_tick"},
     each {"1"|"4": {controller: value}}, on one of REFERENCES."""
     if not find("micropython"):
@@ -102,10 +102,10 @@ def measure(ticks=2500, wall_ticks=5000, workers=2, reference="steps", controlle
     if not find("mpy-cross"):
         raise SystemExit("error: no mpy-cross (make venv installs it)")
     callgrind = shutil.which("valgrind") is not None
-    jobs = [(c, k) for c in CHANNELS for k in ("none",) + tuple(controllers)]
+    jobs = [(c, k) for c in CHANNELS for k in ("none",) + CONTROLLERS]
     with tempfile.TemporaryDirectory(prefix="pneu-board-") as tmp:
         board = build(Path(tmp) / "board", arch=local_arch())  # what make flash installs, for this machine
-        wall = {j: _run(board, (j[0], j[1], wall_ticks, reference)) for j in jobs}  # one at a time: wall clock is noisy
+        wall = {j: _run(board, j[0], j[1], wall_ticks, reference) for j in jobs}  # one at a time: wall clock is noisy
         with ThreadPoolExecutor(workers) as pool:
             instr = (dict(zip(jobs, pool.map(lambda j: instructions_per_tick(board, j[0], j[1], ticks, reference),
                                              jobs)))
@@ -117,7 +117,7 @@ def measure(ticks=2500, wall_ticks=5000, workers=2, reference="steps", controlle
         for name in out:
             out[name][key] = {}
         base_us = float(wall[(c, "none")]["us_per_tick"])
-        for k in controllers:
+        for k in CONTROLLERS:
             us = float(wall[(c, k)]["us_per_tick"]) - base_us
             polls = float(wall[(c, k)]["polls_per_tick"])
             reads = float(wall[(c, k)]["i2c_reads_per_tick"])
@@ -148,7 +148,7 @@ def table(res):
              "| serial polls, I2C reads per tick | RP2040 estimate | goal |", "|---|---|---|---|---|---|---|---|"]
     for c in CHANNELS:
         key = str(c)
-        for k in res["rp2040_us"][key]:
+        for k in CONTROLLERS:
             n = res["instructions"][key][k]
             native = res["native_instructions"][key][k]
             goal = f"<= {GOALS_US[c]:.0f} us" if k == "inverse-plus" and res["reference"] == "steps" else ""
@@ -161,11 +161,11 @@ def table(res):
 
 def reference_table(by_reference):
     """RP2040 estimates per reference ({reference: measure(...)}), a row per reference and channel count."""
-    names = [k for k in CONTROLLERS if all(k in r["rp2040_us"]["1"] for r in by_reference.values())]
-    lines = ["| reference | channels | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    lines = ["| reference | channels | " + " | ".join(CONTROLLERS) + " |", "|---|---|" + "---|" * len(CONTROLLERS)]
     for ref, res in by_reference.items():
         for c in CHANNELS:
-            lines.append(f"| {ref} | {c} | " + " | ".join(f"{res['rp2040_us'][str(c)][k]} us" for k in names) + " |")
+            lines.append(f"| {ref} | {c} | " + " | ".join(f"{res['rp2040_us'][str(c)][k]} us" for k in CONTROLLERS)
+                         + " |")
     return lines
 
 

@@ -331,8 +331,8 @@ def board_cost_section():
             "tools/board_cost.py gives both).", ""] + board_cost.table(res) + [
             "", "The same per reference (`--reference`): steps every 500 ms (above), a creep in 10 Pa rows every "
             "20 ms, and a triangle with a new value every tick, as a sequence of 1 ms rows or a chirp gives it. "
-            "A reference that moves runs a controller's full update on each of its rows, so the mean tick "
-            "rises with the rows' rate:", ""] + board_cost.reference_table(by_ref) + [
+            "A reference that moves runs the full update of every controller but `off` on each of its rows, so "
+            "the mean tick rises with the rows' rate:", ""] + board_cost.reference_table(by_ref) + [
             "", "How the tick is built, and how its cost came down from the emulator's 849 / 3237 us (1 / 4 channels "
             "of inverse-plus, before issue #23): docs/firmware.md, \"The tick on a Pico\".", ""]
 

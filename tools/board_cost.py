@@ -50,7 +50,7 @@ from host.toolchain import find  # noqa: E402
 
 CONTROLLERS = ("off", "hysteresis", "inverse", "inverse-plus")
 CHANNELS = (1, 4)
-REFERENCES = ("steps", "creep", "triangle")  # tools/board_tick.py
+REFERENCES = ("steps", "creep", "triangle")  # tools/board_tick.py's, in its order
 RP2040_NS_PER_INSTRUCTION = 9.75
 RP2040_NS_PER_NATIVE = 14.0
 SERIAL_POLL_US = 59.0

@@ -27,6 +27,7 @@ from tests.core.fixtures import synthetic_blob
 SENSOR1 = '{"type": "analog", "adc": 0}'
 SENSOR4 = '{"type": "i2c", "address": %d}'
 PINS = ((2, 3), (6, 7), (8, 9), (10, 11))
+REFERENCES = ("steps", "creep", "triangle")  # as tools/board_cost.py names them (this file runs on the unix port: nothing imports it)
 
 
 def config(channels, controller):
@@ -98,6 +99,10 @@ class CountingSerial(FakeSerial):
 def main():
     channels, controller, ticks = int(sys.argv[1]), sys.argv[2], int(sys.argv[3])
     reference = sys.argv[5] if len(sys.argv) > 5 else "steps"
+    if reference not in REFERENCES:
+        print("error: reference %r: use one of %s" % (reference, ", ".join(REFERENCES)))
+        sys.exit(2)
+    mode = REFERENCES.index(reference)  # an int, so the loop compares no strings
     world = Tank()
     board = None
     if controller != "none":
@@ -121,9 +126,9 @@ def main():
         for k in range(per):
             if board is not None:
                 ms = world.t // 1000
-                if reference == "creep":
+                if mode == 1:  # creep
                     ref = 15000 + 10 * (ms // 20)
-                elif reference == "triangle":
+                elif mode == 2:  # triangle
                     ref = 15000 + 20 * (ms % 500 if ms % 1000 < 500 else 500 - ms % 500)
                 else:
                     ref = 30000 if (ms // 500) % 2 else 15000

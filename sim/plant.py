@@ -93,7 +93,9 @@ class Valve:
                 else:
                     self.hold_s = self.close_delay_s
             self.cmd = cmd
-            self.since_edge_s = 0.0
+            # Switched on again while the armature still holds (within its release): the coil's
+            # flux never fell to drop-out, so it stays pulled in, with no new pull-in delay.
+            self.since_edge_s = self.open_delay_s if cmd and self.since_edge_s < self.hold_s else 0.0
         t0 = self.since_edge_s
         self.since_edge_s = t1 = t0 + h
         if cmd:  # energized from the pull-in on: the step's last part

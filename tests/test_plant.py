@@ -14,7 +14,7 @@ import pytest
 
 from sim import characterize as ch
 from sim import plant_report
-from sim.plant import Plant
+from sim.plant import Plant, Valve
 from sim.plant_zoo import member, member_params, sanity
 from sim.plugin import make_plant
 from tests.conftest import ROOT
@@ -129,6 +129,33 @@ def test_flow_never_runs_uphill():
         if plant.flow_out > 0:
             assert p_before > plant.patm
         assert plant.patm - 1.0 <= plant.p <= plant.ps + 1.0
+
+
+def _opened(valve, h=1e-4):
+    """Step a valve in h-second steps until it is fully open."""
+    valve.reset()
+    while valve.advance(h, True) < 1.0:
+        pass
+    return valve
+
+
+def _flow_s(valve, commands, h=1e-4):
+    # The valve's open-time (s of full opening) over a schedule of (seconds, command).
+    return sum(valve.advance(h, cmd) * h for seconds, cmd in commands for _ in range(round(seconds / h)))
+
+
+def test_a_coil_switched_on_again_while_the_armature_holds_keeps_it_open():
+    """Shut for 1 ms inside its 7 ms close delay, the armature never falls: no new pull-in, no lost
+    flow. Shut for longer than the close delay and its travel, it must pull in anew."""
+    valve = Valve(5e-3, 7e-3, 2e-3)
+    blip = _flow_s(_opened(valve), [(10e-3, True), (1e-3, False), (10e-3, True)])
+    assert blip == pytest.approx(21e-3, abs=1e-6)
+    fell = _flow_s(_opened(valve), [(10e-3, True), (20e-3, False), (10e-3, True)])
+    valve.reset()
+    pulled_in_anew = _flow_s(valve, [(10e-3, True)])
+    closing = _flow_s(_opened(valve), [(10e-3, True), (20e-3, False)])
+    assert fell == pytest.approx(closing + pulled_in_anew, abs=1e-6)
+    assert pulled_in_anew < 10e-3 - 5e-3 + 1e-6
 
 
 def test_substep_convergence():

@@ -5,7 +5,7 @@
 
 from shared.hysteresis import Hysteresis
 from shared.inverse import PERIOD_US, Inverse
-from shared.inverse_plus import ALL, AUTO, DEFAULT, InversePlus
+from shared.inverse_plus import ALL, DEFAULT, InversePlus
 from shared.safety import OK, Safety
 from shared.valves import CLOSED
 from shared.window import hold, shut, small_moves, until, window
@@ -75,8 +75,8 @@ def make(name, cfg, lut=None):
     if name == "inverse":
         return Inverse(lut, safety, cfg["period_us"])
     if name == "inverse-plus":
-        if not 0 <= cfg["plus_opts"] <= ALL | AUTO or not 1 <= cfg["adapt_step"] <= 256:
-            raise ValueError("plus_opts must lie in 0..%d and adapt_step in 1..256" % (ALL | AUTO))
+        if cfg["plus_opts"] & ~ALL or not 1 <= cfg["adapt_step"] <= 256:
+            raise ValueError("plus_opts must be bits of %d and adapt_step in 1..256" % ALL)
         return InversePlus(lut, safety, cfg["plus_opts"], cfg["period_us"], cfg["band_pa"], cfg["open_lag_us"],
                            cfg["close_lag_us"], cfg["adapt_step"])
     raise ValueError("unknown controller '%s' (choose from %s)" % (name, ", ".join(NAMES)))

@@ -1,8 +1,8 @@
 # inverse-plus: the paper's inverse controller with six refinements, each one bit of `opts`
-# so that its effect can be measured alone (the ablation in BENCHMARKS.md).  DEFAULT turns
-# TRACK and ECONOMY on only where the calibration saw a wall that lags the gas (AUTO, below):
-# across the zoo they help there, and elsewhere TRACK makes see-saws on fast valves and
-# ECONOMY's shortest pulses cost chirps and ramps up to 1.5x inverse's RMSE.
+# so that its effect can be measured alone (the ablation in BENCHMARKS.md).  DEFAULT leaves
+# TRACK and ECONOMY off: across the zoo TRACK makes see-saws on fast valves, ECONOMY's shortest
+# pulses cost chirps and ramps up to 1.5x inverse's RMSE, and on the walls that lag the gas,
+# where they once helped, AIM's rows now follow better (docs/controllers.md).
 #   RESIDUAL  after a pulse, wait the settle time learned from the pulses so far (the time the
 #             pressure took to stop moving), not the calibration's fixed wait, or only until
 #             the relaxation's end can be extrapolated (1 s), then correct once more if the
@@ -63,7 +63,10 @@
 #             aiming at the reference as it is, the pulses lagged a moving one, and on fast
 #             ramps and sines that cost up to 1.46x inverse's RMSE before the lead
 #             (docs/controllers.md).  Where the new end has passed, the reference went behind
-#             the start, or the reading is past it, the step fires as before.
+#             the start, or the reading is past it, the step fires as before.  A row within
+#             close_lag of the last close fires from where that close was timed to run on to
+#             (the armature still holds, so the valve flows on at once: no open_lag in its
+#             lead), and not at all where that run-on passes the reference (_held_row).
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
 # (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs
@@ -87,8 +90,7 @@ SUPPLY = const(8)
 ECONOMY = const(16)
 AIM = const(64)
 ALL = const(95)
-AUTO = const(32)  # TRACK and ECONOMY too, if the table's calibration saw a lagging wall
-DEFAULT = const(109)  # RESIDUAL | ADAPT | SUPPLY | AIM | AUTO: what helps across the zoo (docs/controllers.md)
+DEFAULT = const(77)  # RESIDUAL | ADAPT | SUPPLY | AIM: what helps across the zoo (docs/controllers.md)
 OPTION_NAMES = (("residual", RESIDUAL), ("track", TRACK), ("adapt", ADAPT), ("supply", SUPPLY),
                 ("economy", ECONOMY), ("aim", AIM))
 
@@ -124,16 +126,13 @@ def parse_opts(text):
 # the band factors _BAND_*_32 (with the fast plan's true dead zone they give a band of 0.4 kPa
 # at 0.9 mm, where the paper plan's gave 7.6), and the valve lags (open_lag_us, close_lag_us:
 # the paper's valves, a 4 or 6 ms delay and a 2 ms stroke).  Of these, JUMP_PA, _TURN_MS and the
-# band factors serve only TRACK and ECONOMY, which DEFAULT turns on only on a lagging wall
-# (_LAGGING_PCT); the settle detection (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA), RESIDUAL's ceiling
-# (_RATE_US, close_lag_us) and AIM's lead (the valve lags) serve every table, judged on the zoo
-# (BENCHMARKS.md).  _ROW_MS is a fact of references, not of plants (below).
+# band factors serve only TRACK and ECONOMY, which DEFAULT leaves off; the settle detection
+# (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA), RESIDUAL's ceiling (_RATE_US, close_lag_us) and AIM's
+# lead and held armature (the valve lags) serve every table, judged on the zoo (BENCHMARKS.md).  _ROW_MS is a fact of references, not of plants (below).
 JUMP_PA = const(500)  # a reference change this large within one tick is a step
 # A charge's peak past its settled end, in % of the change (the blob's overshoot_pct, measured
 # by the calibration: host/invert.py): 2-69 % on every zoo member, 151-188 % on the slow walls,
-# whose pressure runs ahead of a wall that lags by seconds.  Past the change itself, a reading
-# misleads table pulses, and TRACK's feedback on the pressure follows better (AUTO).
-_LAGGING_PCT = const(100)
+# whose pressure runs ahead of a wall that lags by seconds.  AIM allows for it (_aim).
 _OVER_MAX_PCT = const(1000)  # an overshoot_pct this large is no measurement (and err * it stays < 2**30)
 _BLOCK = const(50)  # settle detection: means over blocks of this many samples ...
 _QUIET_PA_S = const(150)  # ... that differ by less than this slope, _QUIET_BLOCKS times in a row,
@@ -186,8 +185,6 @@ class InversePlus(Windowed):
         meta = meta_dict(lut.header["meta"])
         over = _meta_int(meta, "overshoot_pct")
         self.over_pct = over if 0 < over < _OVER_MAX_PCT else 0  # AIM: the reading's lead on the settled end
-        if opts & AUTO:
-            opts = opts & ~AUTO | (TRACK | ECONOMY if over >= _LAGGING_PCT else 0)
         self.opts = opts
         self.period_us = period_us
         self.open_lag_ms = open_lag_us // 1000
@@ -783,10 +780,30 @@ class InversePlus(Windowed):
         # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
         base = self._base(p_pa) if self.phase == _REST else p_pa  # a relaxation's end aims no step
+        if self.is_row and not was and self.opts & AIM and self.phase == _RELAX and self.waited < self.close_lag_ms * 1000:
+            self._held_row(now_us, p_pa, ref_pa)
+            return
         if self._fire(now_us, base, ref_pa - base, True):
             self.leading = self.row_slope != 0
         elif was or relaxing:
             self._close_now(now_us, p_pa)
+
+    def _held_row(self, now_us, p_pa, ref_pa):
+        # AIM: a row within close_lag of the last close.  That valve still holds its armature (a
+        # coil switched on again before it lets go keeps it in: docs/plants.md, "Valve"), so the
+        # pressure runs on at least to where the close was timed for, and the valve fired again
+        # flows on at once: no open_lag in the lead.  A row fired from the reading instead asked
+        # again for the air still on its way, and on a fast ramp ran 2 kPa past it (zoo:9 on
+        # zoo:grasp:2).  Where the run-on passes the reference nothing fires: the other valve
+        # would fight the air still flowing in or out; the look decides once the armature is out.
+        base = self._at_close(p_pa)
+        if (self.close_pa > base) == (self.pulse_valve == CHARGE):
+            base = self.close_pa
+        ref_pa -= self.row_slope * self.open_lag_ms // 1000
+        if ref_pa == base or (ref_pa > base) != (self.pulse_valve == CHARGE):
+            self.residual_due = True
+        elif self._fire(now_us, base, ref_pa - base, True):
+            self.leading = self.row_slope != 0
 
     def _lead(self, now_us, ref_pa):
         # AIM on a moving reference: how far it moves on, at its rows' slope, while the valves

@@ -135,7 +135,7 @@ def main(argv=None):
     ap.add_argument("--lut", help="LUT blob for inverse(-plus), e.g. calibrated on another plant "
                     "(default: calibrate this plant first)")
     ap.add_argument("--plus-opts", default="default", help="inverse-plus refinements: default "
-                    "(residual,adapt,supply,aim; track,economy too on a lagging wall) | all | none | residual,track,adapt,supply,economy,aim | "
+                    "(residual,adapt,supply,aim) | all | none | residual,track,adapt,supply,economy,aim | "
                     "-name,... (all but those)")
     ap.add_argument("--repeat", type=int, default=1, help="run a step signal N times over (drift studies)")
     ap.add_argument("--ss-after-pulses", type=int, default=0, metavar="N",

@@ -3,7 +3,7 @@
 from binascii import crc32, hexlify
 
 from firmware import tick as T
-from shared.inverse_plus import ALL, AUTO, DEFAULT, ECONOMY
+from shared.inverse_plus import ALL, DEFAULT, ECONOMY
 from shared.lut import Lut
 from shared.protocol import parse_reply
 from tests.core.fakes import CONFIG, World, ask, boot, read_line, run_ms
@@ -110,8 +110,7 @@ def test_bad_config_reports_and_stays_safe():
 
 
 def test_config_switches_inverse_plus_refinements_per_channel():
-    # The default's AUTO resolves on this table, which records no lagging wall: no TRACK.
-    for opts, want in (("", DEFAULT & ~AUTO), ('"plus_opts": "-economy", ', ALL & ~ECONOMY), ('"plus_opts": "none", ', 0)):
+    for opts, want in (("", DEFAULT), ('"plus_opts": "-economy", ', ALL & ~ECONOMY), ('"plus_opts": "none", ', 0)):
         text = CONFIG.replace('"controller": "inverse"', opts + '"controller": "inverse-plus"')
         board, world, serial = boot(text, synthetic_blob())
         assert board.channels[0].ctl.opts == want, (opts, board.channels[0].ctl.opts)

@@ -6,7 +6,7 @@ from shared.adapt import NONMONO, OUTSIDE, Adapter
 from shared.blob import reseal
 from shared.compat import ticks_add
 from shared.controllers import config, make
-from shared.inverse_plus import ADAPT, AIM, ALL, AUTO, DEFAULT, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
+from shared.inverse_plus import ADAPT, AIM, ALL, DEFAULT, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
 from shared.lut import Lut
 from shared.pulse import PULSE
 from shared.safety import OVER
@@ -658,15 +658,16 @@ def test_a_long_rest_does_not_stall_tracking():
     assert ctl.pulses > pulses + 2 and abs(40000 - plant.p) < 6000
 
 
-def test_the_default_turns_track_and_economy_on_only_for_a_table_that_saw_a_lagging_wall():
-    def table(meta):
-        return Lut(bytearray(synthetic_blob(meta=meta)))
-
-    for meta, want in (("overshoot_pct=151", RESIDUAL | ADAPT | SUPPLY | AIM | TRACK | ECONOMY),
-                       ("overshoot_pct=69", RESIDUAL | ADAPT | SUPPLY | AIM), ("", RESIDUAL | ADAPT | SUPPLY | AIM),
-                       ("overshoot_pct=lots", RESIDUAL | ADAPT | SUPPLY | AIM)):
-        assert make("inverse-plus", config({"plus_opts": DEFAULT}), table(meta)).opts == want, meta
-    assert make("inverse-plus", config({"plus_opts": RESIDUAL}), table("overshoot_pct=151")).opts == RESIDUAL
+def test_the_default_is_the_same_on_every_table_and_refuses_unknown_bits():
+    for meta in ("overshoot_pct=151", "overshoot_pct=69", ""):
+        assert make("inverse-plus", config({"plus_opts": DEFAULT}), Lut(bytearray(synthetic_blob(meta=meta)))).opts == DEFAULT
+    for bad in (32, ALL + 1, -1):
+        try:
+            plus(bad)
+        except ValueError as e:
+            assert str(e) == "plus_opts must be bits of %d and adapt_step in 1..256" % ALL
+        else:
+            raise AssertionError(bad)
 
 
 def test_aim_re_times_the_pulse_under_way_for_a_moving_reference():
@@ -731,6 +732,33 @@ def test_aim_closes_at_a_moving_reference_without_the_overshoot_allowance():
     assert ctl.update(3 * TICK, 24200, 24030) != CHARGE  # past 24030 + 120, not past 24030 + 2015
 
 
+def test_a_row_within_the_close_lag_counts_the_run_on_of_the_valve_still_held():
+    # Rows of 10 Pa a ms; the reading rises 333 kPa/s, so AIM closes the charge once its run-on
+    # over the 7 ms close lag (2.3 kPa) reaches the rows' lead.  A real armature holds through
+    # that lag: a row in it asks from where the run-on ends, not from the reading.
+    ctl = plus(RESIDUAL | AIM)
+    lut = ctl.lut
+    for k in range(3):
+        assert ctl.update(k * TICK, 20000, 22000 + 10 * k) == CHARGE
+    assert ctl.update(3 * TICK, 21000, 22030) == 0
+    assert ctl.close_pa > 23000
+    # The reading lags 1.2 kPa behind the next rows, but the run-on passes them: no charge
+    # (it would flow on) and no discharge (it would fight the charge still flowing) ...
+    for k in range(4, 10):
+        assert ctl.update(k * TICK, 21000, 22000 + 10 * k) == 0, k
+    # ... until the armature has let go: then the rows fire from the reading again.
+    assert ctl.update(10 * TICK, 21000, 22100) == CHARGE
+    # A row that outruns the run-on fires within the lag, from where the run-on ends: shorter
+    # than the reading would ask for, and aimed without the open lag.
+    ctl = plus(RESIDUAL | AIM)
+    for k in range(3):
+        ctl.update(k * TICK, 20000, 22000 + 10 * k)
+    ctl.update(3 * TICK, 21000, 22030)
+    assert ctl.update(4 * TICK, 21000, 25000) == CHARGE
+    assert 0 < ctl.timer.on_us < lut.on_time_us(21000, 25000 - 21000)
+    assert ctl.timer.on_us == lut.on_time_us(ctl.close_pa, 25000 + ctl.row_slope * 7 // 1000 - ctl.close_pa)
+
+
 def test_aim_allocates_nothing_while_it_re_times_pulses():
     ctl = plus(RESIDUAL | ADAPT | SUPPLY | AIM)
     plant = RelaxingPlant(20000, 90)
@@ -760,7 +788,7 @@ def test_aim_allocates_nothing_while_it_re_times_pulses():
 
 def test_plus_opts_by_name_and_their_errors():
     assert parse_opts("all") == ALL and parse_opts("none") == 0
-    assert parse_opts("") == parse_opts("default") == DEFAULT == RESIDUAL | ADAPT | SUPPLY | AIM | AUTO
+    assert parse_opts("") == parse_opts("default") == DEFAULT == RESIDUAL | ADAPT | SUPPLY | AIM
     assert parse_opts("track,economy") == TRACK | ECONOMY and parse_opts("-adapt") == ALL & ~ADAPT
     for bad in ("fast", "track,-adapt", "track,"):
         try:

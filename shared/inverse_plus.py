@@ -128,7 +128,8 @@ def parse_opts(text):
 # the paper's valves, a 4 or 6 ms delay and a 2 ms stroke).  Of these, JUMP_PA, _TURN_MS and the
 # band factors serve only TRACK and ECONOMY, which DEFAULT leaves off; the settle detection
 # (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA), RESIDUAL's ceiling (_RATE_US, close_lag_us) and AIM's
-# lead and held armature (the valve lags) serve every table, judged on the zoo (BENCHMARKS.md).  _ROW_MS is a fact of references, not of plants (below).
+# lead and held armature (the valve lags) serve every table, judged on the zoo (BENCHMARKS.md).
+# _ROW_MS is a fact of references, not of plants (below).
 JUMP_PA = const(500)  # a reference change this large within one tick is a step
 # A charge's peak past its settled end, in % of the change (the blob's overshoot_pct, measured
 # by the calibration: host/invert.py): 2-69 % on every zoo member, 151-188 % on the slow walls,
@@ -780,7 +781,8 @@ class InversePlus(Windowed):
         # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
         base = self._base(p_pa) if self.phase == _REST else p_pa  # a relaxation's end aims no step
-        if self.is_row and not was and self.opts & AIM and self.phase == _RELAX and self.waited < self.close_lag_ms * 1000:
+        if (self.is_row and not was and self.opts & AIM and self.phase == _RELAX
+                and self.waited < self.close_lag_ms * 1000):  # the last close's armature holds
             self._held_row(now_us, p_pa, ref_pa)
             return
         if self._fire(now_us, base, ref_pa - base, True):

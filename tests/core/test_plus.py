@@ -660,7 +660,8 @@ def test_a_long_rest_does_not_stall_tracking():
 
 def test_the_default_is_the_same_on_every_table_and_refuses_unknown_bits():
     for meta in ("overshoot_pct=151", "overshoot_pct=69", ""):
-        assert make("inverse-plus", config({"plus_opts": DEFAULT}), Lut(bytearray(synthetic_blob(meta=meta)))).opts == DEFAULT
+        lut = Lut(bytearray(synthetic_blob(meta=meta)))
+        assert make("inverse-plus", config({"plus_opts": DEFAULT}), lut).opts == DEFAULT
     for bad in (32, ALL + 1, -1):
         try:
             plus(bad)

@@ -239,6 +239,7 @@ class InversePlus(Windowed):
         self.pulse_valve = CHARGE  # valve of the pulse under observation
         self.waited = _LONG_US  # us since the last pulse closed (saturating: ticks wrap)
         self.last_now = 0
+        self.moving = False  # the reference moved on the last full update
         self.p0_pa = 0  # settled pressure the pulse started from
         self.on_units = 0  # its on-time in table units, before supply scaling
         self.ref_then = 0  # reference at the previous decision, for the slope
@@ -535,8 +536,12 @@ class InversePlus(Windowed):
         return self.mean_pa if self.has_prev else p_pa
 
     def _far(self, p_pa, err):
-        # An error (or change) of at least twice the table's resolution at p_pa.
-        return (err if err > 0 else -err) >= 2 * self.lut.resolution_pa(p_pa, err)
+        # An error (or change) of at least twice the table's resolution at p_pa (not below twice
+        # its least: a row's change, every tick of a chirp, needs no lookup).
+        e = err if err > 0 else -err
+        if e < 2 * (self.lut.zmin_in if err >= 0 else self.lut.zmin_out):
+            return False
+        return e >= 2 * self.lut.resolution_pa(p_pa, err)
 
     def _rate(self, now_us, p_pa):
         self.rate = (p_pa - self.rate_p) * 1000 // (ticks_diff(now_us, self.rate_at) // 1000)
@@ -549,8 +554,13 @@ class InversePlus(Windowed):
         # end, are the same either way).
         if self.q[W_ON]:
             self._take_books(now_us)
+        moving = ref_pa != self.last_ref
         bits = self._update(now_us, p_pa, ref_pa)
-        self._plan(now_us, bits)
+        if moving and self.moving:
+            shut(self.q)  # a new reference on every tick (a chirp, 1 ms rows): no window would hold
+        else:
+            self._plan(now_us, bits)
+        self.moving = moving
         return bits
 
     def _take_books(self, now_us):

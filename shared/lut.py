@@ -26,6 +26,10 @@ class Lut:
         self._j = 0  # last _locate_e: error column and remainder in Pa (scratch)
         self._fe = 0
         self._de = 1
+        # Each valve's least dead zone: an error below it is inside the zone at every pressure,
+        # so the hot path answers it without interpolating (the zones never adapt).
+        self.zmin_in = self._zone_min(self.infl.buf, self.infl.dz_off, self.infl.dz_off + 2 * (self.infl.np - 1))
+        self.zmin_out = self._zone_min(self.defl.buf, self.defl.dz_off, self.defl.dz_off + 2 * (self.defl.np - 1))
 
     def _locate(self, t, p_pa):
         dp = t.dp_pa
@@ -121,9 +125,13 @@ class Lut:
 
     def on_time_us(self, p_pa, err_pa):
         if err_pa > 0:
+            if err_pa < self.zmin_in:
+                return 0
             t = self.infl
             e = err_pa
         elif err_pa < 0:
+            if -err_pa < self.zmin_out:
+                return 0
             t = self.defl
             e = -err_pa
         else:

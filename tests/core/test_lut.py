@@ -1,8 +1,9 @@
 # Blob parsing and the integer lookup.  Same cases on CPython, the unix port and WebAssembly.
 
-from shared.blob import BlobError, meta_dict, parse
+from shared.blob import BlobError, build, meta_dict, parse
 from shared.lut import Lut
-from tests.core.fixtures import (DE, DP, E0, FINE_DE, FINE_N, INFL_DESC, NE, NE_FINE, NP, P0, UNIT_US,
+from shared.valves import CHARGE, DISCHARGE
+from tests.core.fixtures import (DE, DP, E0, FINE_DE, FINE_N, INFL_DESC, NE, NE_FINE, NP, P0, SETTLE_MS, UNIT_US,
                                  fine_blob, patched, raises, synthetic_blob, synthetic_cells)
 
 
@@ -82,6 +83,23 @@ def test_dead_zone_gives_zero():
         assert lut.on_time_us(p, -(zone_d - 1)) == 0
         assert lut.on_time_us(p, -zone_d) > 0
     assert lut.on_time_us(20000, 0) == 0
+
+
+def test_an_error_below_a_valves_least_dead_zone_is_inside_it_at_every_pressure():
+    # on_time_us answers such an error without interpolating (every row of a chirp asks one), and
+    # inverse-plus's _far likewise: the answer must be the interpolation's own, 0, everywhere
+    # (the least entry bounds every interpolated zone), and the bound must be the least entry.
+    dz_in = [900, 760, 610, 455, 520, 700, 820, 905, 1000, 1100, 1200, 1300]  # least mid-table
+    dz_out = [300, 310, 280, 350, 400, 452, 500, 560, 640, 700, 760, 277]  # least at the top
+    lut = Lut(build([(CHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 3), dz_in),
+                     (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 1), dz_out)], UNIT_US, SETTLE_MS, ""))
+    assert (lut.zmin_in, lut.zmin_out) == (455, 277)
+    for p in range(P0 - 4000, P0 + NP * DP + 4000, 173):
+        for e in (1, 200, 454):
+            assert lut.on_time_us(p, e) == 0 and lut.resolution_pa(p, e) > e, (p, e)
+        for e in (1, 276):
+            assert lut.on_time_us(p, -e) == 0 and lut.resolution_pa(p, -e) > e, (p, e)
+    assert lut.on_time_us(P0 + 3 * DP, 455) > 0 and lut.on_time_us(P0 + (NP - 1) * DP, -277) > 0
 
 
 def test_zone_floor_is_the_least_resolution_over_a_stretch():

@@ -869,3 +869,21 @@ def test_an_error_left_against_rows_that_stop_is_corrected_once_they_are_a_settl
     outs = run(ctl, plant, lambda k: 20100, SETTLE_MS + 500, start=2150 * TICK)
     first = outs.index(DISCHARGE) + 2150  # the tick it opens
     assert 2100 + SETTLE_MS <= first <= 2100 + SETTLE_MS + 20, first
+
+
+def test_a_reference_new_on_every_tick_opens_no_window_that_could_not_hold():
+    # On a chirp or 1 ms rows every tick is a full update (the reference moved), and opening the
+    # window after it would only cost the board time: from the second such tick on it stays shut,
+    # and once the reference holds the window opens again.  (Its outputs are those of the full
+    # update on every tick: test_the_quiet_window_changes_no_output.)
+    ctl = make("inverse-plus", config(), Lut(bytearray(synthetic_blob())))
+    plant = RelaxingPlant(20000)
+    now = 0
+    shut_ticks = []
+    for k in range(600):
+        ref = 20000 + (k * 3 if k < 300 else 900)  # 3 kPa/s for 0.3 s, then a hold
+        plant.step(ctl.update(now, plant.p, ref))
+        shut_ticks.append(ctl.q[0] == 0)
+        now = ticks_add(now, TICK)
+    assert all(shut_ticks[2:300])
+    assert not any(shut_ticks[302:])

@@ -2,6 +2,7 @@
 arguments and the bytes of the code and plant files that made them, so that a changed plan,
 inversion, search or plant never reuses an old result."""
 
+import ast
 import hashlib
 import json
 import os
@@ -21,6 +22,41 @@ def plant_files(spec=None):
             str(p.relative_to(ROOT)) for p in (ROOT / "sim/plants").glob("*.toml"))
     path = Path(spec.rsplit(":", 1)[0])
     return [str(path.resolve())] if path.suffix == ".py" and path.is_file() else []
+
+
+def _module_file(name):
+    # The repository file of a module name ("shared.lut"), or None (the standard library, numpy).
+    path = ROOT.joinpath(*name.split("."))
+    for f in (path.with_suffix(".py"), path / "__init__.py"):
+        if f.is_file():
+            return str(f.relative_to(ROOT))
+    return None
+
+
+def imports(path):
+    """The repository files that path imports, at any depth of its code (a function's imports
+    count: they run when it does)."""
+    found = set()
+    for node in ast.walk(ast.parse((ROOT / path).read_text(), path)):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]  # a name may be a submodule
+        found.update(f for f in map(_module_file, names) if f)
+    found.discard(path)
+    return found
+
+
+def reach(root, skip=()):
+    """Every repository file root reaches by import, itself included, without entering skip."""
+    seen, todo = set(), [root]
+    while todo:
+        f = todo.pop()
+        if f not in seen and f not in skip:
+            seen.add(f)
+            todo.extend(imports(f))
+    return seen
 
 
 def cached(name, ext, files, args, compute):

@@ -11,7 +11,7 @@ paper's three signals and ``--signals`` seeds of each zoo kind (``zoo:steps:S``,
 worst over the pairs: the RMSE over the oracle's (where the oracle is defined: step references
 whose every hold lasts at least ``ORACLE_MIN_HOLD_S``), over inverse's, and over the better of
 inverse's and hysteresis'; and the valve openings over the oracle's. Each run's metrics are cached,
-keyed by its names and the code and plant files it comes from (``CODE``).
+keyed by its names and the code and plant files it comes from (``code``).
 
 A pair's figures move with the sensor's noise, which moves the calibration's chain, the table and
 the loop: across three noise seeds, inverse-plus on zoo:10 with zoo:chirp:1 gave 0.085 to 0.338 kPa.
@@ -20,6 +20,7 @@ the medians over them.
 """
 
 import argparse
+import functools
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -29,7 +30,7 @@ import numpy as np
 
 from host.plans import SHORT_MOVE_PA
 from sim.bounds import budget_rmse, valve_rates
-from sim.cache import ROOT, cached, plant_files
+from sim.cache import cached, plant_files, reach
 from sim.plugin import PlantSpecError, die, make_plant
 from sim.signals import get as get_signal
 
@@ -38,10 +39,21 @@ PAPER_SIGNALS = ("large-step", "small-step", "dynamic")
 KINDS = ("steps", "grasp", "creep", "chirp")
 CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "oracle")
 ORACLE_MIN_HOLD_S = 0.5  # one pulse a step is the limit only where a step has time to settle
-# What a run's metrics come from: the controllers, the loop, the plants, the calibration, the signals.
-CODE = tuple(str(p.relative_to(ROOT)) for p in sorted((ROOT / "shared").glob("*.py"))) + tuple(
-    f"sim/{m}.py" for m in ("loop", "timed", "evaluate", "oracle", "metrics", "signals", "pidpwm", "tune")) + tuple(
-    f"host/{m}.py" for m in ("plans", "invert", "rig")) + tuple(plant_files())
+# What a run's metrics come from: every module the loop that runs it (sim/evaluate.py) reaches by
+# import, but not the modules only another controller runs (a change to inverse-plus re-runs
+# inverse-plus alone), and the plant's files and the data a controller reads.  The two modules
+# that pick a controller by its name (shared/controllers.py, sim/evaluate.py) import them all; no
+# other module a run reaches may import one (tests/test_zoo.py).
+RUNS_ONLY = {"hysteresis": ("shared/hysteresis.py",), "inverse-plus": ("shared/inverse_plus.py",),
+             "oracle": ("sim/oracle.py",), "pid-pwm": ("sim/pidpwm.py", "sim/tune.py")}
+DATA = {"pid-pwm": ("sim/tuning.json",)}
+
+
+@functools.lru_cache(maxsize=None)
+def code(controller):
+    """The files a run of controller is keyed by (see RUNS_ONLY)."""
+    skip = {f for c, files in RUNS_ONLY.items() if c != controller for f in files}
+    return tuple(sorted(reach("sim/evaluate.py", skip) | set(plant_files()))) + DATA.get(controller, ())
 
 
 def plant_list(n, builtin=BUILTIN_PLANTS, first=0):
@@ -85,7 +97,7 @@ def _run(job):
         return json.dumps({m: res[m] for m in METRICS}).encode()
 
     key = [plant, signal, controller] + ([args] if args else [])
-    return job, json.loads(cached("zoo-run", "json", CODE, key, compute))
+    return job, json.loads(cached("zoo-run", "json", code(controller), key, compute))
 
 
 def _median(runs):

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from sim import bounds, signals, zoo
+from sim import bounds, cache, signals, zoo
 from tests.conftest import ROOT
 
 
@@ -178,3 +178,50 @@ def test_the_zoo_report_names_the_small_steps_where_the_oracle_lands_below_a_tab
     assert goal == ("2.50", False, ["zoo:0 (oracle 0.0001 kPa)", "zoo:2 (oracle 0.1000 kPa)"])
     (apart,) = [r[1:3] for r in rows if r[0].startswith("small steps where the oracle's SS RMSE is at least 0.029 kPa")]
     assert apart == ("1.85 on 2 of 3", None)  # zoo:1 1.2x, zoo:2 2.5x
+
+
+def _executed(fn):
+    # The repository files whose code runs while fn() does (tests left out).
+    files = set()
+
+    def tracer(frame, event, arg):
+        files.add(frame.f_code.co_filename)
+
+    sys.setprofile(tracer)
+    try:
+        fn()
+    finally:
+        sys.setprofile(None)
+    root = str(ROOT) + "/"
+    return {f[len(root):] for f in files if f.startswith(root) and f[len(root):].split("/")[0] in ("shared", "sim", "host")}
+
+
+@pytest.mark.parametrize("controller", ["hysteresis", "inverse", "inverse-plus", "oracle"])
+def test_a_runs_cache_key_covers_every_file_the_run_executes(controller):
+    # A zoo run is cached under the files zoo.code names; any other file it runs could change its
+    # result without a new run.  Steps and, but for the oracle (a search a row), a ramp of 1 ms
+    # rows, on a table of the test fixtures (the calibration's own files are named by import:
+    # sim.evaluate.calibrated_lut).
+    from sim.evaluate import evaluate
+    from tests.core.fixtures import synthetic_blob
+
+    ramp = [] if controller == "oracle" else [(1.6 + k / 1000, 20.0 + k / 50) for k in range(300)]
+    sig = signals._staircase([(0.0, 10.0), (0.6, 30.0), (1.4, 20.0)] + ramp + [(2.6, 26.0)], "steps-and-ramp")
+    blob = synthetic_blob() if controller in ("inverse", "inverse-plus") else None
+    ran = _executed(lambda: evaluate(controller, sig, None, "paper-0.9", None, lut_blob=blob))
+    assert {"sim/evaluate.py", "sim/plant.py", "sim/oracle.py" if controller == "oracle" else "sim/loop.py"} <= ran
+    assert ran <= set(zoo.code(controller)), sorted(ran - set(zoo.code(controller)))
+
+
+def test_a_controllers_own_modules_are_imported_only_by_the_dispatchers():
+    # zoo.code keys a run without the modules only other controllers run, so no module a run
+    # reaches may import one of them, but the two that pick a controller by its name.
+    dispatchers = {"shared/controllers.py", "sim/evaluate.py"}
+    for controller, own in zoo.RUNS_ONLY.items():
+        key = set(zoo.code(controller))
+        for other in set(zoo.RUNS_ONLY) - {controller}:
+            assert not key & set(zoo.RUNS_ONLY[other]), (controller, other)
+        for f in key - dispatchers:
+            assert not cache.imports(f) & {g for c, fs in zoo.RUNS_ONLY.items() if c != controller for g in fs}, f
+    assert "shared/hysteresis.py" in cache.imports("sim/evaluate.py")  # the scan finds imports at all
+    assert {"shared/adapt.py", "shared/supply.py"} <= set(zoo.code("inverse-plus")) - set(zoo.code("inverse"))

@@ -70,7 +70,8 @@
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
 # (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs
-# the others and opens the next window (_plan).  Bit-exact: tests/core/test_plus.py.
+# the others and opens the next window (_plan), but not on a reference new on this tick and the
+# last, where none would hold.  Bit-exact: tests/core/test_plus.py.
 # Integers only; update() allocates nothing.
 
 from shared.adapt import Adapter

@@ -13,7 +13,7 @@ most between neighbouring rungs, so it is densest where dP changes fastest, and 
 the nominal valve maximum while longer pulses still change the settled pressure (a slow wall).  A greedy walk
 picks, from the present pressure, the pulse that fills an unmeasured (valve, on-time, pressure)
 cell, landing where most cells are still open, and keeps the actuator inside the calibrated
-range.  The pressure cells are 2.5 kPa apart (every other row of the table): the settled change
+range; a charge that ran into the pressure limit rules out every charge as long from as high.  The pressure cells are 2.5 kPa apart (every other row of the table): the settled change
 moves fast with the start pressure, more than with the on-time.  Cells are filled coarse to
 fine: the ladder's geometric rungs at the paper's pressures, then its refinements there, then
 the pressures between, so a budget that runs out leaves gaps between measured cells, not whole
@@ -326,6 +326,8 @@ class FastPlan:
     def _feasible(self, samples, valve, on_us, p_pa):
         if valve == DISCHARGE and self._bin(p_pa) == 0:  # nothing left to vent
             return False
+        if valve == CHARGE and _clips(samples, on_us, p_pa):
+            return False
         dp = self._predict(samples, valve, on_us, p_pa)
         if dp is None:
             return on_us == self.base[0]
@@ -436,6 +438,16 @@ class FastPlan:
 def _own(samples, valve):
     """A valve's samples whose pulse ran its full on-time (not clipped at the pressure limit)."""
     return [s for s in samples if s.valve == valve and not s.status & CLIPPED]
+
+
+def _clips(samples, on_us, p_pa):
+    """True when a charge of on_us from p_pa is known to reach the pressure limit: one at most as
+    long, from at most as high, was clipped there (a charge from higher stays higher).  _predict
+    reads only pulses that ran their full time, and without this it took such a pulse for one
+    that lands inside the range: zoo:46, a large soft bellows, ran the same clipped charge and
+    the discharge back over a hundred times."""
+    return any(s.valve == CHARGE and s.status & CLIPPED and s.on_us <= on_us and s.p_before_pa <= p_pa
+               for s in samples)
 
 
 def _seek_valve(prev, s):

@@ -10,6 +10,7 @@ that settles exactly on the target: the physical limit).  Plant tick and sensing
 """
 
 import argparse
+import functools
 import json
 import sys
 from pathlib import Path
@@ -19,13 +20,13 @@ from shared.hysteresis import TABLE_I_BANDS_PA
 from shared.inverse_plus import DEFAULT, parse_opts
 from shared.lut import Lut
 from sim import loop, metrics, oracle, signals
-from sim.cache import cached, plant_files
+from sim.cache import cached, plant_files, reach
 from sim.plugin import (PlantSpecError, add_plant_options, canonical, die, make_plant, nominal_orifice, paper_orifice,
                         plant_name)
 
 CONTROLLERS = ("hysteresis", "inverse", "inverse-plus", "pid-pwm", "oracle")
-CALIBRATION_CODE = ("host/plans.py", "host/invert.py", "host/rig.py", "sim/timed.py", "shared/experiment.py",
-                    "shared/blob.py")
+TABLE_CONTROLLERS = ("inverse", "inverse-plus")  # they run on the plant's own fast-plan table
+CALIBRATION_ROOTS = ("host/plans.py", "host/invert.py", "host/rig.py")  # the sweep, from plan to blob
 DT_S = 1e-3
 
 
@@ -43,13 +44,19 @@ def bands_for(orifice, spec, args, override=None):
     return int(round(infl * 1000)), int(round(defl * 1000))
 
 
+@functools.lru_cache(maxsize=None)
+def calibration_code():
+    """The files a calibration's table is keyed by: every one the sweep's modules reach by import."""
+    return tuple(sorted(set().union(*(reach(f) for f in CALIBRATION_ROOTS))))
+
+
 def calibrated_lut(orifice, spec, args, log=None):
     """A fast-plan calibration of this very plant, in-process, cached under results/cache (the key
     covers the calibration code and the plant's files as well as its arguments)."""
     orifice, spec = canonical(orifice, spec)
 
     def calibrate():
-        from host.invert import build_blob
+        from host.invert import InversionError, build_blob
         from host.plans import make_plan, t_max_for
         from host.rig import SimRig
 
@@ -62,9 +69,12 @@ def calibrated_lut(orifice, spec, args, log=None):
         while (req := plan.next_request(samples)) is not None:
             samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
         meta = {"plant": plant_name(orifice, spec), "plan": "fast", "supply_kpa": rig.info()["supply_kpa"]}
-        return build_blob(samples, t_max, {k: v for k, v in meta.items() if v != ""})[0]
+        try:
+            return build_blob(samples, t_max, {k: v for k, v in meta.items() if v != ""})[0]
+        except InversionError as e:  # the plant's own fault, reported as one line where it was named
+            raise PlantSpecError(f"{plant_name(orifice, spec)}: no table from its calibration: {e}") from None
 
-    return cached("lut", "bin", CALIBRATION_CODE + tuple(plant_files(spec)), [orifice, spec, args or ""], calibrate)
+    return cached("lut", "bin", calibration_code() + tuple(plant_files(spec)), [orifice, spec, args or ""], calibrate)
 
 
 def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=None, bands=None, trace_path=None,
@@ -82,7 +92,7 @@ def evaluate(controller, signal, orifice=0.9, spec=None, args=None, lut_blob=Non
         b_infl, b_defl = bands_for(orifice, spec, args, bands)
         cfg = config(dict(cfg_over, band_infl_pa=b_infl, band_defl_pa=b_defl))
         ctl = make("hysteresis", cfg)
-    elif controller in ("inverse", "inverse-plus"):
+    elif controller in TABLE_CONTROLLERS:
         blob = lut_blob if lut_blob is not None else calibrated_lut(orifice, spec, args, log)
         cfg = config(dict(cfg_over, plus_opts=plus_opts) if controller == "inverse-plus" else cfg_over)
         # inverse-plus adapts its table in place: give it a copy, never the caller's blob

@@ -21,6 +21,7 @@ the medians over them.
 
 import argparse
 import functools
+import hashlib
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -31,6 +32,7 @@ import numpy as np
 from host.plans import SHORT_MOVE_PA
 from sim.bounds import budget_rmse, valve_rates
 from sim.cache import cached, plant_files, reach
+from sim.evaluate import CALIBRATION_ROOTS, TABLE_CONTROLLERS
 from sim.plugin import PlantSpecError, die, make_plant
 from sim.signals import get as get_signal
 
@@ -43,7 +45,9 @@ ORACLE_MIN_HOLD_S = 0.5  # one pulse a step is the limit only where a step has t
 # import, but not the modules only another controller runs (a change to inverse-plus re-runs
 # inverse-plus alone), and the plant's files and the data a controller reads.  The two modules
 # that pick a controller by its name (shared/controllers.py, sim/evaluate.py) import them all; no
-# other module a run reaches may import one (tests/test_zoo.py).
+# other module a run reaches may import one (tests/test_zoo.py).  The calibration reaches a run
+# only through its table: a run on one is keyed by the table's digest, not by the sweep's code
+# (a change to the plan re-runs only the pairs whose tables it changed).
 RUNS_ONLY = {"hysteresis": ("shared/hysteresis.py",), "inverse-plus": ("shared/inverse_plus.py",),
              "oracle": ("sim/oracle.py",), "pid-pwm": ("sim/pidpwm.py", "sim/tune.py")}
 DATA = {"pid-pwm": ("sim/tuning.json",)}
@@ -52,7 +56,7 @@ DATA = {"pid-pwm": ("sim/tuning.json",)}
 @functools.lru_cache(maxsize=None)
 def code(controller):
     """The files a run of controller is keyed by (see RUNS_ONLY)."""
-    skip = {f for c, files in RUNS_ONLY.items() if c != controller for f in files}
+    skip = {f for c, files in RUNS_ONLY.items() if c != controller for f in files} | set(CALIBRATION_ROOTS)
     return tuple(sorted(reach("sim/evaluate.py", skip) | set(plant_files()))) + DATA.get(controller, ())
 
 
@@ -86,6 +90,16 @@ def _calibrate(variant):
     return variant
 
 
+def run_key(plant, signal, controller, args):
+    """A run's cache key besides its files (code): its names, and the digest of its table."""
+    key = [plant, signal, controller] + ([args] if args else [])
+    if controller in TABLE_CONTROLLERS:
+        from sim.evaluate import calibrated_lut
+
+        key.append(hashlib.sha1(calibrated_lut(None, plant, args)).hexdigest())
+    return key
+
+
 def _run(job):
     plant, signal, controller, k = job
     args = noise_args(k)
@@ -96,8 +110,8 @@ def _run(job):
         res, _ = evaluate(controller, signal, None, plant, args)
         return json.dumps({m: res[m] for m in METRICS}).encode()
 
-    key = [plant, signal, controller] + ([args] if args else [])
-    return job, json.loads(cached("zoo-run", "json", code(controller), key, compute))
+    return job, json.loads(cached("zoo-run", "json", code(controller), run_key(plant, signal, controller, args),
+                                  compute))
 
 
 def _median(runs):

@@ -69,6 +69,14 @@ def test_bad_csv_signal(tmp_path, text, needle):
     assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
 
 
+def test_a_plant_whose_calibration_gives_no_table_is_a_one_line_error():
+    # sim.zoo and every tool that calibrates in-process share this path (sim.evaluate.calibrated_lut).
+    r = evaluate_cli("--controller", "inverse", "--signal", "large-step", "--plant", "tests/test_calibrate.py:LeakyTank")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert "LeakyTank: no table from its calibration" in last and "does not grow" in last, r.stderr
+
+
 def evaluate_cli(*args):
     return subprocess.run([sys.executable, "-m", "sim.evaluate", *map(str, args)], cwd=ROOT, capture_output=True,
                           text=True, timeout=600)

@@ -345,3 +345,29 @@ def test_overshoot_is_the_median_peak_past_the_settled_end_of_the_clean_charges_
                charge(5000, 50000, CLIPPED), sample(DISCHARGE, 100000, 30000, -5000)]
     assert overshoot_pct(samples) == 150
     assert overshoot_pct(samples[4:]) is None
+
+
+# The start of zoo:46's fast sweep (a large soft bellows, 0.46 mm): its longest charge, from
+# 34.6 kPa, ran into the pressure limit, and its longest discharge brought it back to 37.9.
+ZOO46_START = [(1, 10000, -1, 992, 2131, 1210, 0, 1720), (1, 5000, 992, 994, 1026, 500, 0, 505),
+               (1, 7500, 994, 1309, 1878, 1000, 0, 1008), (1, 6250, 1309, 1306, 1342, 500, 0, 507),
+               (1, 6750, 1306, 1304, 1342, 500, 0, 507), (1, 7000, 1304, 1349, 1405, 500, 0, 507),
+               (1, 7250, 1349, 1558, 1942, 820, 0, 828), (1, 7100, 1558, 1670, 1815, 520, 0, 528),
+               (1, 20000, 1670, 3431, 5004, 1330, 0, 1350), (2, 20000, 3431, 3202, 2983, 830, 0, 850),
+               (2, 2094000, 3202, 43, -16, 500, 0, 2594), (1, 2094000, 43, 79423, 82569, 2330, 0, 4424),
+               (2, 2094000, 79423, 33340, 32090, 1500, 0, 3594), (1, 43420, 33340, 34559, 35247, 1010, 0, 1054),
+               (1, 2094000, 34559, 101244, 102427, 1850, CLIPPED, 3347),
+               (2, 2094000, 101244, 37856, 36668, 1500, 0, 3594)]
+
+
+def test_a_fast_plan_does_not_repeat_a_charge_that_ran_into_the_pressure_limit():
+    # It predicts a pulse from those that ran their full time, and a clipped one is not among
+    # them: it took the same charge from 37.9 kPa for one that lands inside the range, and the
+    # sweep ran that charge and the discharge back over a hundred times.
+    samples = [Sample(v, t, None, p0, p1, peak, settle, status, rig) for v, t, p0, p1, peak, settle, status, rig
+               in ZOO46_START]
+    plan = FastPlan(2094000)
+    req = plan.next_request(samples)
+    assert req is not None and not (req.valve == CHARGE and req.on_us >= 2094000), req
+    assert not plan._feasible(samples, CHARGE, 2094000, 37856)
+    assert plan._feasible(samples, CHARGE, 2094000, 30000)  # from below the clipped start it may not clip

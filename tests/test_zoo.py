@@ -1,5 +1,6 @@
 """The reference zoo (sim.signals) and the score across both zoos (sim.zoo)."""
 
+import hashlib
 import json
 import math
 import subprocess
@@ -7,7 +8,7 @@ import sys
 
 import pytest
 
-from sim import bounds, cache, signals, zoo
+from sim import bounds, cache, evaluate, signals, zoo
 from tests.conftest import ROOT
 
 
@@ -225,3 +226,17 @@ def test_a_controllers_own_modules_are_imported_only_by_the_dispatchers():
             assert not cache.imports(f) & {g for c, fs in zoo.RUNS_ONLY.items() if c != controller for g in fs}, f
     assert "shared/hysteresis.py" in cache.imports("sim/evaluate.py")  # the scan finds imports at all
     assert {"shared/adapt.py", "shared/supply.py"} <= set(zoo.code("inverse-plus")) - set(zoo.code("inverse"))
+
+
+def test_a_run_on_a_table_is_keyed_by_the_table_not_by_the_sweeps_code(monkeypatch):
+    # A change to the calibration that leaves a plant's table as it was re-runs none of its
+    # pairs; one that changes the table re-runs those on it.
+    for c in zoo.CONTROLLERS:
+        assert not set(zoo.code(c)) & {"host/plans.py", "host/invert.py", "host/rig.py", "shared/experiment.py"}, c
+    assert {"host/plans.py", "host/invert.py", "shared/experiment.py", "shared/blob.py"} <= set(evaluate.calibration_code())
+    tables = {"zoo:0": b"one table", "zoo:1": b"another"}
+    monkeypatch.setattr(evaluate, "calibrated_lut", lambda orifice, plant, args: tables[plant])
+    a, b = (zoo.run_key(p, "zoo:steps:1", "inverse-plus", None) for p in tables)
+    assert a == ["zoo:0", "zoo:steps:1", "inverse-plus", hashlib.sha1(b"one table").hexdigest()] and a[-1] != b[-1]
+    assert zoo.run_key("zoo:0", "zoo:steps:1", "hysteresis", {"seed": 1001}) == ["zoo:0", "zoo:steps:1", "hysteresis",
+                                                                                  {"seed": 1001}]

@@ -13,8 +13,9 @@ most between neighbouring rungs, so it is densest where dP changes fastest, and 
 the nominal valve maximum while longer pulses still change the settled pressure (a slow wall).  A greedy walk
 picks, from the present pressure, the pulse that fills an unmeasured (valve, on-time, pressure)
 cell, landing where most cells are still open, and keeps the actuator inside the calibrated
-range; a charge that ran into the pressure limit rules out every charge as long from as high.  The pressure cells are 2.5 kPa apart (every other row of the table): the settled change
-moves fast with the start pressure, more than with the on-time.  Cells are filled coarse to
+range; a charge that ran into the pressure limit rules out every charge as long from as high.
+The pressure cells are 2.5 kPa apart (every other row of the table): the settled change moves
+fast with the start pressure, more than with the on-time.  Cells are filled coarse to
 fine: the ladder's geometric rungs at the paper's pressures, then its refinements there, then
 the pressures between, so a budget that runs out leaves gaps between measured cells, not whole
 regions unmeasured (when this order came in, at 250 experiments, 0.9 mm: held-out p95 0.74 kPa,

@@ -13,6 +13,7 @@
 """
 
 import json
+import multiprocessing
 import subprocess
 import sys
 import threading
@@ -267,7 +268,10 @@ def main():
     thread.start()
     say("[1/5] virtual board: flashing and calibrating over serial (in the background) ...")
     say("[2/5] calibrating the three orifices in-process (fast plan; cached in results/cache) ...")
-    with ProcessPoolExecutor(2) as pool:
+    # Workers from a fork server, not forks of this process: a fork taken while the board thread
+    # holds an import lock (its lazy imports) inherits it held, and the worker's own import of that
+    # module waits for ever (host.rig, seen once in a fresh clone).
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("forkserver")) as pool:
         plant_report.write(list(pool.map(plant_report.measure, PLANTS)), RESULTS / "PLANT.md")
         say("      results/PLANT.md: the default and slow-wall plants beside the paper")
         for d, blob in pool.map(_calibrate, ORIFICES):

@@ -14,12 +14,14 @@
 #             pass the safety ceiling less 1/32 closes there, and the look tops up from where
 #             it settles.  On a wall whose calibration settled in _CUT_SETTLE_US or more, a
 #             pulse closes once its reading, run on to the close and less what the first 0.1 s
-#             after a close gives back (learned per valve), is twice the resolution past the
-#             reference (_cut): the slow relaxation comes back less far than one pulse aimed at
-#             the settled end would overshoot, and the look tops up sooner.  At rest it follows
-#             a creeping reference and tops up a leak (twice the resolution); there a step's
-#             pulse and the leak's test start from the last block's mean, not from one reading
-#             (_base).  An error inside the dead zone but past half of it gets the shortest
+#             after a close gives back (learned per valve; none assumed before), is twice the
+#             resolution past the reference (_cut): the slow relaxation comes back less far than
+#             one pulse aimed at the settled end would overshoot.  There a relaxation only takes
+#             the pressure further from where its pulse went, so once the give-back is over and
+#             the reading is twice the resolution short, the top-up fires then, not at the look
+#             (_short).  At rest it follows a creeping reference and tops up a leak (twice the
+#             resolution); there a step's pulse and the leak's test start from the last block's
+#             mean, not from one reading (_base).  An error inside the dead zone but past half of it gets the shortest
 #             pulse, which lands nearer (|e - z| < |e|), on a step or a look at a reference that
 #             moved, not on a moving reference's rows (_nearer): across the zoo's creeps 36
 #             pairs better, 16 worse.  No pulse goes against rows still coming (small steps
@@ -218,8 +220,8 @@ class InversePlus(Windowed):
             self.cal_supply_pa = 0  # no calibration supply recorded: no compensation
         self.supply_pa = 0  # the receiver sensor's reading, set by the caller
         self.settle_est_us = lut.settle_us  # learned; starts at the calibration's wait
-        self.back_in_pa = -1  # learned: what a charge gives back in its first 0.1 s (-1: not yet) ...
-        self.back_out_pa = -1  # ... and a discharge
+        self.back_in_pa = 0  # learned: what a charge gives back in its first 0.1 s (none till then) ...
+        self.back_out_pa = 0  # ... and a discharge
         self.band_ref = None  # the reference whose dead band at rest is band_lo..band_hi
         self.band_lo = self.band_hi = 0
         self.seen_ref = None  # the reference the last plan at rest found
@@ -343,18 +345,17 @@ class InversePlus(Windowed):
     def _cut(self, valve, ref_pa):
         # Where RESIDUAL closes a table pulse (cap_pa, floor_pa): on a wall whose relaxation lasts
         # _CUT_SETTLE_US or more, once the reading, run on to the close and less what the valve's
-        # transient gives back, is twice the resolution past the reference; the look tops up
-        # from where the slow relaxation ends, sooner than that relaxation would come back.
+        # transient gives back, is twice the resolution past the reference; the top-up comes
+        # sooner than the slow relaxation would come back (_short, or the look).
         self.cap_pa = self.ceiling_pa
         self.floor_pa = 0
-        if not self.opts & RESIDUAL or self.lut.settle_us < _CUT_SETTLE_US:
+        if not self._cuts():
             return
         if valve == CHARGE:
-            if self.back_in_pa >= 0:
-                c = ref_pa + 2 * self.lut.resolution_pa(ref_pa, 1) + self.back_in_pa
-                if c < self.cap_pa:
-                    self.cap_pa = c
-        elif self.back_out_pa >= 0:
+            c = ref_pa + 2 * self.lut.resolution_pa(ref_pa, 1) + self.back_in_pa
+            if c < self.cap_pa:
+                self.cap_pa = c
+        else:
             c = ref_pa - 2 * self.lut.resolution_pa(ref_pa, -1) - self.back_out_pa
             self.floor_pa = c if c > 0 else 0
 
@@ -629,6 +630,8 @@ class InversePlus(Windowed):
         elif self.last_ref != self.look_ref or (self.residual_due and self.settled_ok):
             left = 0
         elif self.residual_due:
+            if self._cuts() and self.blocks >= 2:
+                self._hold_short()
             left = self.settle_est_us - self.waited
         else:
             left = _LONG_US
@@ -909,7 +912,8 @@ class InversePlus(Windowed):
         # reference that moved or an error twice the resolution (a leak).  Looking again and
         # again would chase the relaxation's tail with pulses whose own relaxation outlasts
         # the step.
-        if self.residual_due and (self.phase == _REST or self.settled_ok or self.waited >= self.settle_est_us):
+        if self.residual_due and (self.phase == _REST or self.settled_ok or self.waited >= self.settle_est_us
+                                  or self._short(p_pa, ref_pa)):
             self.residual_due = False
             ready = True
         else:
@@ -917,3 +921,30 @@ class InversePlus(Windowed):
             ready = self.phase == _REST and (ref_pa != self.look_ref or self._far(level, ref_pa - level))
         self.look_ref = ref_pa
         return ready
+
+    def _cuts(self):
+        # RESIDUAL on a wall whose relaxation lasts _CUT_SETTLE_US or more (_cut, _short).
+        return self.opts & RESIDUAL and self.lut.settle_us >= _CUT_SETTLE_US
+
+    def _hold_short(self):
+        # The window of a relaxation on such a wall holds only while the reading is short of
+        # the reference by less than twice the resolution (_short; _band: exact).
+        if self.pulse_valve == CHARGE:
+            lo = self.last_ref - self._band(2, 1) + 1
+            if lo > self.lo_pa:
+                hold(self.q, 0, lo, self.hi_pa)
+        else:
+            hi = self.last_ref + self._band(2, -1) - 1
+            if hi < self.hi_pa:
+                hold(self.q, 0, self.lo_pa, hi)
+
+    def _short(self, p_pa, ref_pa):
+        # On a wall that settles slowly, a relaxation only takes the pressure further from where
+        # its pulse went: a charge's reading below the reference by twice the resolution, once
+        # the valve's own give-back is over (2 blocks), will end lower still.
+        if not self._cuts() or self.phase != _RELAX or self.blocks < 2:
+            return False
+        err = ref_pa - p_pa
+        if (err > 0) != (self.pulse_valve == CHARGE):
+            return False
+        return self._far(p_pa, err)

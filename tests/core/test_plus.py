@@ -11,7 +11,7 @@ from shared.lut import Lut
 from shared.pulse import PULSE
 from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
-from shared.valves import CHARGE, DISCHARGE
+from shared.valves import CHARGE, CLOSED, DISCHARGE
 from shared.window import shut
 from tests.core.fixtures import DE, E0, NE, SETTLE_MS, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
 from shared.blob import build
@@ -263,12 +263,39 @@ def test_residual_cuts_pulses_short_on_a_slowly_settling_wall_and_tops_up():
         return ctl, plant, seen
 
     ctl, plant, cut = steps(4000)
-    assert ctl.back_in_pa > 0 and ctl.back_out_pa > 0  # learnt (the first charge and discharge are not cut)
+    assert ctl.back_in_pa > 0 and ctl.back_out_pa > 0  # learnt (the first charge and discharge are cut assuming none)
     whole, _, one = steps(SETTLE_MS)
     assert whole.cap_pa == whole.ceiling_pa and whole.floor_pa == 0 and whole.back_in_pa > 0
     assert cut[2] < one[2] - 1000 and cut[3] > one[3] + 2000  # less far past the reference ...
     assert cut[0] < one[0] * 3 // 4 and cut[1] < one[1] // 2  # ... and closer to it on the whole
     assert abs(plant.settled() - 15000) < 2 * ctl.lut.resolution_pa(15000, -1)
+
+
+def test_residual_tops_up_at_once_where_a_slowly_settling_walls_relaxation_has_fallen_short():
+    # A charge's relaxation only takes the pressure further down.  On a wall whose table settles
+    # in 4 s, once the valve's own give-back is over (two blocks, 0.1 s) and the reading is twice
+    # the resolution short of the reference, the top-up fires then, not at the look a second
+    # after the close (the relaxation's end extrapolated); a wall that settles in 1.5 s waits
+    # for the look.
+    def top_up(settle_ms):
+        ctl = plus(RESIDUAL, synthetic_blob(settle_ms))
+        plant = RelaxingPlant(10000, 100, 1500)
+        outs, ps = [], []
+        now = 0
+        for k in range(2000):
+            out = ctl.update(now, plant.p, 10000 if k < 10 else 35000)
+            plant.step(out)
+            outs.append(out)
+            ps.append(plant.p)
+            now = ticks_add(now, TICK)
+        close = outs.index(CLOSED, outs.index(CHARGE))
+        again = outs.index(CHARGE, close)
+        return again - close, 35000 - ps[again - 1], ctl.lut.resolution_pa(ps[again - 1], 1)
+
+    wait, short, res = top_up(4000)
+    assert 100 <= wait < 800 and short >= 2 * res, (wait, short, res)
+    wait, short, res = top_up(SETTLE_MS)
+    assert wait >= 1000, wait
 
 
 def test_tracks_pulses_are_not_cut_where_a_table_pulse_was():

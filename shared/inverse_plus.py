@@ -21,13 +21,13 @@
 #             the reading is twice the resolution short, the top-up fires then, not at the look
 #             (_short).  At rest it follows a creeping reference and tops up a leak (twice the
 #             resolution); there a step's pulse and the leak's test start from the last block's
-#             mean, not from one reading (_base).  An error inside the dead zone but past half of it gets the shortest
-#             pulse, which lands nearer (|e - z| < |e|), on a step or a look at a reference that
-#             moved, not on a moving reference's rows (_nearer): across the zoo's creeps 36
-#             pairs better, 16 worse.  No pulse goes against rows still coming (small steps
-#             within a settle time of each other) while the pressure is less than twice the
-#             resolution ahead of them (_ahead_of_rows): the rows close that error themselves,
-#             and the look fires it if they stop within a settle time.
+#             mean, not from one reading (_base).  An error inside the dead zone but past half
+#             of it gets the shortest pulse, which lands nearer (|e - z| < |e|), on a step or a
+#             look at a reference that moved, not on a moving reference's rows (_nearer): across
+#             the zoo's creeps 36 pairs better, 16 worse.  No pulse goes against rows still
+#             coming (small steps within a settle time of each other) while the pressure is less
+#             than twice the resolution ahead of them (_ahead_of_rows): the rows close that error
+#             themselves, and the look fires it if they stop within a settle time.
 #   TRACK     reference moves below JUMP_PA per tick are not steps but a slope (a chirp does
 #             not fire every tick).  On a moving reference, every tick: open the
 #             valve the error needs once the pressure is half a band behind where the reference

@@ -206,6 +206,9 @@ class InversePlus(Windowed):
         self.lo_pa = safety.min_pa  # readings the limits pass unchanged
         self.hi_pa = safety.max_pa
         self.small_moves = opts & TRACK != 0  # reference moves below JUMP_PA are no steps
+        # RESIDUAL on a wall whose relaxation lasts _CUT_SETTLE_US or more: its pulses are cut
+        # (_cut) and topped up once the relaxation leaves them short (_short)
+        self.cuts = opts & RESIDUAL != 0 and lut.settle_us >= _CUT_SETTLE_US
         self.q = window()  # the ticks on which update() only keeps books (shared/window.py)
         books(self.q, _BLOCK, _RATE_US, period_us)
         if self.small_moves:
@@ -349,7 +352,7 @@ class InversePlus(Windowed):
         # sooner than the slow relaxation would come back (_short, or the look).
         self.cap_pa = self.ceiling_pa
         self.floor_pa = 0
-        if not self._cuts():
+        if not self.cuts:
             return
         if valve == CHARGE:
             c = ref_pa + 2 * self.lut.resolution_pa(ref_pa, 1) + self.back_in_pa
@@ -630,7 +633,7 @@ class InversePlus(Windowed):
         elif self.last_ref != self.look_ref or (self.residual_due and self.settled_ok):
             left = 0
         elif self.residual_due:
-            if self._cuts() and self.blocks >= 2:
+            if self.cuts and self.blocks >= 2:
                 self._hold_short()
             left = self.settle_est_us - self.waited
         else:
@@ -922,10 +925,6 @@ class InversePlus(Windowed):
         self.look_ref = ref_pa
         return ready
 
-    def _cuts(self):
-        # RESIDUAL on a wall whose relaxation lasts _CUT_SETTLE_US or more (_cut, _short).
-        return self.opts & RESIDUAL and self.lut.settle_us >= _CUT_SETTLE_US
-
     def _hold_short(self):
         # The window of a relaxation on such a wall holds only while the reading is short of
         # the reference by less than twice the resolution (_short; _band: exact).
@@ -942,7 +941,7 @@ class InversePlus(Windowed):
         # On a wall that settles slowly, a relaxation only takes the pressure further from where
         # its pulse went: a charge's reading below the reference by twice the resolution, once
         # the valve's own give-back is over (2 blocks), will end lower still.
-        if not self._cuts() or self.phase != _RELAX or self.blocks < 2:
+        if not self.cuts or self.phase != _RELAX or self.blocks < 2:
             return False
         err = ref_pa - p_pa
         if (err > 0) != (self.pulse_valve == CHARGE):

@@ -19,9 +19,11 @@
 #             one pulse aimed at the settled end would overshoot.  There a relaxation only takes
 #             the pressure further from where its pulse went, so once the give-back is over and
 #             the reading is twice the resolution short, the top-up fires then, not at the look
-#             (_short).  At rest it follows a creeping reference and tops up a leak (twice the
-#             resolution); there a step's pulse and the leak's test start from the last block's
-#             mean, not from one reading (_base).  An error inside the dead zone but past half
+#             (_short); on other walls only after a pulse fired on a moving reference's rows,
+#             judged by the last block's mean (after steps and creeps it set off see-saws).  At
+#             rest it follows a creeping reference and tops up a leak (twice the resolution);
+#             there a step's pulse and the leak's test start from the last block's mean, not
+#             from one reading (_base).  An error inside the dead zone but past half
 #             of it gets the shortest pulse, which lands nearer (|e - z| < |e|), on a step or a
 #             look at a reference that moved, not on a moving reference's rows (_nearer): across
 #             the zoo's creeps 36 pairs better, 16 worse.  No pulse goes against rows still
@@ -281,6 +283,7 @@ class InversePlus(Windowed):
         self.step_ref = 0
         self.last_d = 0  # ... and its change
         self.is_row = False  # the last step was a row (within _ROW_MS of the one before)
+        self.row_fired = False  # the last pulse fired when the last step was a row
         self.row_slope = 0  # the rows' slope, Pa/s (0: not moving)
         self.leading = False  # the pulse under way aims ahead of the rows ...
         self.lead_until = 0  # ... and re-aims at the reference if none comes by this tick
@@ -426,6 +429,7 @@ class InversePlus(Windowed):
         self.watch_back = True
         self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
         self.pulse_valve = valve
+        self.row_fired = self.is_row and self.opts & RESIDUAL != 0  # _short after it
         self.last_valve = valve
         self.pulses += 1
         self.fresh = False
@@ -633,9 +637,12 @@ class InversePlus(Windowed):
         elif self.last_ref != self.look_ref or (self.residual_due and self.settled_ok):
             left = 0
         elif self.residual_due:
-            if self.cuts and self.blocks >= 2:
-                self._hold_short()
-            left = self.settle_est_us - self.waited
+            if self.cuts:
+                if self.blocks >= 2:
+                    self._hold_short()
+                left = self.settle_est_us - self.waited
+            else:
+                left = 0 if self._short(0, self.last_ref) else self.settle_est_us - self.waited
         else:
             left = _LONG_US
         return ticks_add(now_us, left) if left > 0 else now_us
@@ -926,8 +933,8 @@ class InversePlus(Windowed):
         return ready
 
     def _hold_short(self):
-        # The window of a relaxation on such a wall holds only while the reading is short of
-        # the reference by less than twice the resolution (_short; _band: exact).
+        # The window of a relaxation on a wall whose pulses are cut holds only while the reading
+        # is short of the reference by less than twice the resolution (_short; _band: exact).
         if self.pulse_valve == CHARGE:
             lo = self.last_ref - self._band(2, 1) + 1
             if lo > self.lo_pa:
@@ -938,12 +945,22 @@ class InversePlus(Windowed):
                 hold(self.q, 0, self.lo_pa, hi)
 
     def _short(self, p_pa, ref_pa):
-        # On a wall that settles slowly, a relaxation only takes the pressure further from where
-        # its pulse went: a charge's reading below the reference by twice the resolution, once
-        # the valve's own give-back is over (2 blocks), will end lower still.
-        if not self.cuts or self.phase != _RELAX or self.blocks < 2:
+        # A relaxation only takes the pressure further from where its pulse went: once the
+        # valve's own give-back is over (2 blocks) and the pressure is twice the resolution short
+        # of the reference, it will end shorter still.  On a wall whose pulses are cut, after any
+        # table pulse, from the reading; elsewhere only after a pulse fired on a moving
+        # reference's rows (after a step's or a creep's, see-saws), from the last block's mean
+        # (the sensor's noise is of the order of the resolution), which changes only at a
+        # block's end, a full update.
+        if self.phase != _RELAX or self.blocks < 2:
             return False
-        err = ref_pa - p_pa
+        if self.cuts:
+            p = p_pa
+        elif self.row_fired:
+            p = self.mean_pa
+        else:
+            return False
+        err = ref_pa - p
         if (err > 0) != (self.pulse_valve == CHARGE):
             return False
-        return self._far(p_pa, err)
+        return self._far(p, err)

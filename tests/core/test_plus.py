@@ -271,30 +271,34 @@ def test_residual_cuts_pulses_short_on_a_slowly_settling_wall_and_tops_up():
     assert abs(plant.settled() - 15000) < 2 * ctl.lut.resolution_pa(15000, -1)
 
 
-def test_residual_tops_up_at_once_where_a_slowly_settling_walls_relaxation_has_fallen_short():
+def test_residual_tops_up_at_once_where_a_relaxation_has_fallen_short():
     # A charge's relaxation only takes the pressure further down.  On a wall whose table settles
     # in 4 s, once the valve's own give-back is over (two blocks, 0.1 s) and the reading is twice
     # the resolution short of the reference, the top-up fires then, not at the look a second
-    # after the close (the relaxation's end extrapolated); a wall that settles in 1.5 s waits
-    # for the look.
-    def top_up(settle_ms):
+    # after the close (the relaxation's end extrapolated).  On a wall that settles in 1.5 s the
+    # same holds after a pulse fired on a moving reference's rows (a ramp of 1 ms rows, judged
+    # by the last block's mean), but a step's pulse waits for the look.
+    def top_up(settle_ms, ramp):
         ctl = plus(RESIDUAL, synthetic_blob(settle_ms))
-        plant = RelaxingPlant(10000, 100, 1500)
+        plant = RelaxingPlant(10000, 100, 600)
         outs, ps = [], []
         now = 0
-        for k in range(2000):
-            out = ctl.update(now, plant.p, 10000 if k < 10 else 35000)
+        for k in range(2500):
+            ref = 10000 if k < 500 else min(35000, 10000 + (k - 500) * 100) if ramp else 35000
+            out = ctl.update(now, plant.p, ref)
             plant.step(out)
             outs.append(out)
             ps.append(plant.p)
             now = ticks_add(now, TICK)
-        close = outs.index(CLOSED, outs.index(CHARGE))
+        last = max(k for k in range(751) if outs[k] == CHARGE)  # the last charge by the reference's end
+        close = outs.index(CLOSED, last)
         again = outs.index(CHARGE, close)
         return again - close, 35000 - ps[again - 1], ctl.lut.resolution_pa(ps[again - 1], 1)
 
-    wait, short, res = top_up(4000)
-    assert 100 <= wait < 800 and short >= 2 * res, (wait, short, res)
-    wait, short, res = top_up(SETTLE_MS)
+    for settle_ms, ramp in ((4000, False), (SETTLE_MS, True)):
+        wait, short, res = top_up(settle_ms, ramp)
+        assert 100 <= wait < 800 and short >= 2 * res, (settle_ms, ramp, wait, short, res)
+    wait, short, res = top_up(SETTLE_MS, False)
     assert wait >= 1000, wait
 
 

@@ -23,10 +23,10 @@
 #             judged by the last block's mean (after steps and creeps it set off see-saws).  At
 #             rest it follows a creeping reference and tops up a leak (twice the resolution);
 #             there a step's pulse and the leak's test start from the last block's mean, not
-#             from one reading (_base).  An error inside the dead zone but past half
-#             of it gets the shortest pulse, which lands nearer (|e - z| < |e|), on a step or a
-#             look at a reference that moved, not on a moving reference's rows (_nearer): across
-#             the zoo's creeps 36 pairs better, 16 worse.  No pulse goes against rows still
+#             from one reading (_base).  An error inside the dead zone but past half of it gets
+#             the shortest pulse, which lands nearer (|e - z| < |e|), on a step or a look at a
+#             reference that moved, not on a moving reference's rows (_nearer): across the zoo's
+#             creeps 36 pairs better, 16 worse.  No pulse goes against rows still
 #             coming (small steps within a settle time of each other) while the pressure is less
 #             than twice the resolution ahead of them (_ahead_of_rows): the rows close that error
 #             themselves, and the look fires it if they stop within a settle time.
@@ -429,7 +429,7 @@ class InversePlus(Windowed):
         self.watch_back = True
         self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
         self.pulse_valve = valve
-        self.row_fired = self.is_row and self.opts & RESIDUAL != 0  # _short after it
+        self.row_fired = self.is_row  # _short after it
         self.last_valve = valve
         self.pulses += 1
         self.fresh = False
@@ -642,7 +642,7 @@ class InversePlus(Windowed):
                     self._hold_short()
                 left = self.settle_est_us - self.waited
             else:
-                left = 0 if self._short(0, self.last_ref) else self.settle_est_us - self.waited
+                left = 0 if self._short(self.mean_pa, self.last_ref) else self.settle_est_us - self.waited
         else:
             left = _LONG_US
         return ticks_add(now_us, left) if left > 0 else now_us

@@ -68,9 +68,11 @@
 #             ramps and sines that cost up to 1.46x inverse's RMSE before the lead
 #             (docs/controllers.md).  Where the new end has passed, the reference went behind
 #             the start, or the reading is past it, the step fires as before.  A row within
-#             close_lag of the last close fires from where that close was timed to run on to
-#             (the armature still holds, so the valve flows on at once: no open_lag in its
-#             lead), and not at all where that run-on passes the reference (_held_row).
+#             close_lag of the last close fires from where that close was timed to run on to,
+#             or from where a table pulse was aimed if that is further (a short pulse closes
+#             before its air has reached the sensor), with no open_lag in its lead (the
+#             armature still holds, so the valve flows on at once), and not at all where that
+#             passes the reference (_held_row).
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
 # (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs
@@ -275,6 +277,7 @@ class InversePlus(Windowed):
         self.cap_pa = self.ceiling_pa  # RESIDUAL closes a charge once the reading runs on past this ...
         self.floor_pa = 0  # ... and a discharge below this (0: no such bound)
         self.start_pa = self.close_pa = 0  # the reading a table pulse started from, and ran on to at its close
+        self.aim_pa = 0  # ... and where it was aimed (the table's settled end; AIM's re-timed one)
         self.watch_back = False  # the pulse under way is a table pulse: learn what it gives back
         self.residual_due = False  # RESIDUAL has yet to look at the last pulse's outcome
         self.look_ref = 0  # the reference when RESIDUAL last looked ...
@@ -426,6 +429,7 @@ class InversePlus(Windowed):
         self.settled_ok = False
         self._cut(valve, p_pa + err)
         self.start_pa = p_pa
+        self.aim_pa = p_pa + err
         self.watch_back = True
         self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
         self.pulse_valve = valve
@@ -820,13 +824,21 @@ class InversePlus(Windowed):
         # pressure runs on at least to where the close was timed for, and the valve fired again
         # flows on at once: no open_lag in the lead.  A row fired from the reading instead asked
         # again for the air still on its way, and on a fast ramp ran 2 kPa past it (zoo:9 on
-        # zoo:grasp:2).  Where the run-on passes the reference nothing fires: the other valve
-        # would fight the air still flowing in or out; the look decides once the armature is out.
+        # zoo:grasp:2).  A table pulse counts from where it was aimed if that is further: one
+        # shorter than the valve's delays closes before its air has reached the sensor, and
+        # the 3 ms rate can still be the other valve's tail; from the reading, a row fired the
+        # same valve again, the two ran past the reference, and the other valve answered from
+        # that peak (paper-0.9 and zoo:15 on zoo:chirp:1 see-sawed).  Where the base passes the
+        # reference nothing fires: the other valve would fight the air still flowing in or
+        # out; the look decides once the armature is out.
+        charge = self.pulse_valve == CHARGE
         base = self._at_close(p_pa)
-        if (self.close_pa > base) == (self.pulse_valve == CHARGE):
+        if (self.close_pa > base) == charge:
             base = self.close_pa
+        if self.watch_back and (self.aim_pa > base) == charge:
+            base = self.aim_pa  # watch_back: a table pulse (not TRACK's), its air not yet in the reading
         ref_pa -= self.row_slope * self.open_lag_ms // 1000
-        if ref_pa == base or (ref_pa > base) != (self.pulse_valve == CHARGE):
+        if ref_pa == base or (ref_pa > base) != charge:
             self.residual_due = True
         elif self._fire(now_us, base, ref_pa - base, True):
             self.leading = self.row_slope != 0
@@ -886,6 +898,7 @@ class InversePlus(Windowed):
         if on_us <= 0 or not t.retime(now_us, self._scaled(t.valve, on_us, self.start_pa, err)):
             return False
         self.last_valve = t.valve
+        self.aim_pa = ref_pa
         self._cut(t.valve, ref_pa)
         return True
 

@@ -791,6 +791,27 @@ def test_a_row_within_the_close_lag_counts_the_run_on_of_the_valve_still_held():
     assert ctl.timer.on_us == lut.on_time_us(ctl.close_pa, 25000 + ctl.row_slope * 7 // 1000 - ctl.close_pa)
 
 
+def test_a_row_within_the_close_lag_counts_a_table_pulse_from_where_it_was_aimed():
+    # A short pulse closes before its air has reached the sensor (the valve opens late, and the
+    # rate at the close can still be the other valve's tail).  A row within the close lag asks
+    # from where the pulse was aimed, not from the reading: from the reading it fired the same
+    # charge again, and the two ran past the reference together (paper-0.9 on zoo:chirp:1).
+    ctl = plus(RESIDUAL | AIM)
+    lut = ctl.lut
+    k = 0
+    while ctl.update(k * TICK, 20000, 21000 + 10 * k) == CHARGE:  # rows of 10 Pa a ms; the reading
+        k += 1  # has not moved yet
+    assert k > 20 and ctl.close_pa == 20000
+    assert ctl.aim_pa == 21000 + 10 * (k - 1) + ctl.row_slope * 12 // 1000
+    for j in range(k + 1, k + 7):  # the rows stay short of the aim: nothing fires
+        assert ctl.update(j * TICK, 20000, 21000 + 10 * j) == 0, j
+    # Past the close lag, the rows fire from the reading again.
+    j = k + 7
+    while ctl.update(j * TICK, 20000, 21000 + 10 * j) == 0:
+        j += 1
+    assert ctl.waited >= 7000 and ctl.timer.on_us == lut.on_time_us(20000, 21000 + 10 * j + ctl.row_slope * 12 // 1000 - 20000)
+
+
 def test_aim_allocates_nothing_while_it_re_times_pulses():
     ctl = plus(RESIDUAL | ADAPT | SUPPLY | AIM)
     plant = RelaxingPlant(20000, 90)

@@ -72,7 +72,9 @@
 #             or from where a table pulse was aimed if that is further (a short pulse closes
 #             before its air has reached the sensor), with no open_lag in its lead (the
 #             armature still holds, so the valve flows on at once), and not at all where that
-#             passes the reference (_held_row).
+#             passes the reference (_held_row).  For the rest of the 0.1 s after a table
+#             pulse's close, a reading past its aim, its own way, is its swing: the other valve
+#             fires only for a reference past the aim, and from the aim (_swing_base).
 # Most ticks of a board are bookkeeping only: the valves closed or a pulse running, no step,
 # block end, conclusion or pulse end due, and no decision that can act.  The quiet window
 # (shared/window.py) keeps those, and the decisions that cannot act (_idle_until); full() runs
@@ -809,14 +811,33 @@ class InversePlus(Windowed):
         # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
         base = self._base(p_pa) if self.phase == _REST else p_pa  # a relaxation's end aims no step
-        if (self.is_row and not was and self.opts & AIM and self.phase == _RELAX
-                and self.waited < self.close_lag_ms * 1000):  # the last close's armature holds
-            self._held_row(now_us, p_pa, ref_pa)
-            return
-        if self._fire(now_us, base, ref_pa - base, True):
+        if self.is_row and not was and self.opts & AIM and self.phase == _RELAX:
+            if self.waited < self.close_lag_ms * 1000:  # the last close's armature holds
+                self._held_row(now_us, p_pa, ref_pa)
+                return
+            if self.blocks < 2 and self.watch_back:  # a table pulse's give-back span
+                base = self._swing_base(p_pa, ref_pa)
+        if base is not None and self._fire(now_us, base, ref_pa - base, True):
             self.leading = self.row_slope != 0
         elif was or relaxing:
             self._close_now(now_us, p_pa)
+
+    def _swing_base(self, p_pa, ref_pa):
+        # AIM: a row in the first 0.1 s after a table pulse's close (the give-back span), its
+        # armature out.  A reading past where the pulse was aimed, its own way, is the pulse's
+        # swing, not where it settles: a short pulse's run-on and overshoot can pass its whole
+        # change (a 5 ms charge at 31 kPa on paper-0.9 peaks 5.8 kPa up and settles 3.1 up).
+        # Against that swing the other valve fires only for a reference past the aim, and from
+        # the aim (None: nothing fires); from the reading it answered the swing, and the next
+        # row answered that (the slow sines' see-saw).  The pulse's own valve, or a reading
+        # short of the aim, fires from the reading as before.
+        charge = self.pulse_valve == CHARGE
+        a = self.aim_pa
+        if p_pa == a or (p_pa > a) != charge or ref_pa == p_pa or (ref_pa > p_pa) == charge:
+            return p_pa
+        if ref_pa == a or (ref_pa > a) == charge:
+            return None
+        return a
 
     def _held_row(self, now_us, p_pa, ref_pa):
         # AIM: a row within close_lag of the last close.  That valve still holds its armature (a

@@ -809,7 +809,35 @@ def test_a_row_within_the_close_lag_counts_a_table_pulse_from_where_it_was_aimed
     j = k + 7
     while ctl.update(j * TICK, 20000, 21000 + 10 * j) == 0:
         j += 1
-    assert ctl.waited >= 7000 and ctl.timer.on_us == lut.on_time_us(20000, 21000 + 10 * j + ctl.row_slope * 12 // 1000 - 20000)
+    lead = ctl.row_slope * 12 // 1000
+    assert ctl.waited >= 7000 and ctl.timer.on_us == lut.on_time_us(20000, 21000 + 10 * j + lead - 20000)
+
+
+def test_after_the_close_lag_the_other_valve_answers_no_swing_short_of_the_aim():
+    # A charge's reading runs past where it was aimed for a while after its close (its run-on
+    # and overshoot).  Within 0.1 s of the close, rows between the aim and that reading fire no
+    # discharge; a reference that falls past the aim gets one, from the aim.  Without the rule
+    # (or past the 0.1 s) the discharge fires from the reading.
+    def charged():
+        ctl = plus(RESIDUAL | AIM)
+        k = 0
+        while ctl.update(k * TICK, 20000, 21000 + 10 * k) == CHARGE:
+            k += 1
+        return ctl, k
+
+    ctl, k = charged()
+    aim = ctl.aim_pa
+    swing = aim + 2000  # the reading, past the aim
+    for j in range(k + 1, k + 30):  # the close lag, then rows well short of the reading
+        assert ctl.update(j * TICK, swing, 21000 + 10 * j) == 0, j
+    assert 7000 < ctl.waited < 100000 and ctl.blocks < 2
+    assert ctl.update((k + 30) * TICK, swing, aim - 2000) == DISCHARGE
+    assert ctl.timer.on_us == ctl.lut.on_time_us(aim, -2000)
+    # The same rows from a reading short of the aim: the valve of the error, from the reading.
+    ctl, k = charged()
+    for j in range(k + 1, k + 10):
+        ctl.update(j * TICK, 20000, 21000 + 10 * j)
+    assert ctl.update((k + 10) * TICK, 20000, 23000) == CHARGE
 
 
 def test_aim_allocates_nothing_while_it_re_times_pulses():

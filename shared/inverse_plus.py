@@ -150,6 +150,7 @@ _QUIET_BLOCKS = const(4)  # mean "settled" (a turning point of the relaxation is
 _EARLY_AT = const(12)  # extrapolate from block means _EARLY_GAP blocks (0.2 s) apart, the first
 _EARLY_GAP = const(4)  # ending 0.6 s after the pulse: estimates from 1.0 s on
 _FLAT_PA = const(20)  # a relaxation moving less than this per gap is over
+_BACK_BLOCKS = const(2)  # the give-back span: what a pulse gives back in its first blocks after the close (0.1 s)
 _BIG_PA = const(30000)  # ... and one moving more is no relaxation (and d2 * d2 stays < 2**30)
 _RATE_US = const(3000)  # the pressure's rate, for TRACK, over this much time
 _BAND_ECONOMY_32 = const(70)  # TRACK's band in 1/32 of the table's mean shortest charge change
@@ -321,7 +322,7 @@ class InversePlus(Windowed):
         self.quiet_run = self.quiet_run + 1 if not first and d <= thr else 0
         if self.phase == _RELAX:
             self.blocks += 1
-            if self.blocks == 2 and self.watch_back:
+            if self.blocks == _BACK_BLOCKS and self.watch_back:
                 self._learn_back()
             k = self.blocks - _EARLY_AT
             if k >= 0 and k % _EARLY_GAP == 0:
@@ -644,7 +645,7 @@ class InversePlus(Windowed):
             left = 0
         elif self.residual_due:
             if self.cuts:
-                if self.blocks >= 2:
+                if self.blocks >= _BACK_BLOCKS:
                     self._hold_short()
                 left = self.settle_est_us - self.waited
             else:
@@ -815,7 +816,7 @@ class InversePlus(Windowed):
             if self.waited < self.close_lag_ms * 1000:  # the last close's armature holds
                 self._held_row(now_us, p_pa, ref_pa)
                 return
-            if self.blocks < 2 and self.watch_back:  # a table pulse's give-back span
+            if self.blocks < _BACK_BLOCKS and self.watch_back:  # a table pulse's give-back span
                 base = self._swing_base(p_pa, ref_pa)
         if base is not None and self._fire(now_us, base, ref_pa - base, True):
             self.leading = self.row_slope != 0
@@ -986,7 +987,7 @@ class InversePlus(Windowed):
         # reference's rows (after a step's or a creep's, see-saws), from the last block's mean
         # (the sensor's noise is of the order of the resolution), which changes only at a
         # block's end, a full update.
-        if self.phase != _RELAX or self.blocks < 2:
+        if self.phase != _RELAX or self.blocks < _BACK_BLOCKS:
             return False
         if self.cuts:
             p = p_pa

@@ -89,7 +89,7 @@ from shared.pulse import PULSE, SETTLE, PulseTimer
 from shared.safety import OK
 from shared.supply import SCALE_ONE, scale
 from shared.valves import CHARGE, DISCHARGE
-from shared.window import BOOKS, books, ceiling, decisions, floor, hold, shut, small_moves, until, window
+from shared.window import BOOKS, ROWS, books, ceiling, decisions, floor, hold, shut, small_moves, until, window
 from shared.windowed import Windowed
 
 RESIDUAL = const(1)
@@ -172,6 +172,13 @@ _RELAX = const(1)
 _MASK = const((1 << 30) - 1)  # the window keeps ticks to 30 bits
 _HALF = const(1 << 29)
 W_ON, W_REF, W_N, W_SUM, W_BLOCK_AT, W_RATE_AT, W_RATE_P, W_RATE, W_NEXT = BOOKS
+(R_ROWS, R_DIN, R_DOUT, R_SETTLE, R_ROW_AT, R_STEP_AT, R_STEP_REF, R_LAST_D, R_ROW_SLOPE, R_LEAD_MS, R_ZIN, R_ZOUT,
+ R_BASE, R_SWING, R_AIM, R_AZ, R_ROW_DIR, R_LEAD_UNTIL, R_DUE, R_HELD, R_OPEN_MS, R_CLOSE_MS, R_BACK) = ROWS
+_ROW_BAND_PA = const(2000)  # a window that keeps rows holds while the reading stays this near where it
+# opened, with the least dead zone over that band (wider: a smaller least zone, fewer rows kept;
+# narrower: more windows opened; exact either way, it sets only the board's cost, and little:
+# 1, 2, 4, 8 kPa left 46.5, 47.1, 48.1, 48.1 % of paper-0.9's ticks on a 20 kPa/s triangle to
+# the full update, and 18.1-18.7 % of zoo:3's on zoo:chirp:1)
 
 
 def _since(now_us, at):
@@ -213,6 +220,9 @@ class InversePlus(Windowed):
         self.lo_pa = safety.min_pa  # readings the limits pass unchanged
         self.hi_pa = safety.max_pa
         self.small_moves = opts & TRACK != 0  # reference moves below JUMP_PA are no steps
+        # AIM's rows that fire nothing are kept by the window (_rows_window); TRACK and ECONOMY
+        # decide rows by rules it does not hold
+        self.keeps_rows = opts & (RESIDUAL | AIM | TRACK | ECONOMY) == RESIDUAL | AIM
         # RESIDUAL on a wall whose relaxation lasts _CUT_SETTLE_US or more: its pulses are cut
         # (_cut) and topped up once the relaxation leaves them short (_short)
         self.cuts = opts & RESIDUAL != 0 and lut.settle_us >= _CUT_SETTLE_US
@@ -573,7 +583,9 @@ class InversePlus(Windowed):
         moving = ref_pa != self.last_ref
         bits = self._update(now_us, p_pa, ref_pa)
         if moving and self.moving:
-            shut(self.q)  # a new reference on every tick (a chirp, 1 ms rows): no window would hold
+            # a new reference on every tick (a chirp, 1 ms rows): only a window that keeps rows holds
+            if not self._rows_window(now_us, p_pa, bits):
+                shut(self.q)
         else:
             self._plan(now_us, bits)
         self.moving = moving
@@ -590,6 +602,26 @@ class InversePlus(Windowed):
         self.next_decision = _since(now_us, q[W_NEXT])
         self.rate_p = q[W_RATE_P]
         self.rate = q[W_RATE]
+        if q[R_HELD]:
+            self._take_rows(now_us)
+
+    def _take_rows(self, now_us):
+        # What the rows the window kept changed, as _is_step, _on_step and _lead would have.
+        q = self.q
+        self.slope = self.accel = 0
+        self.turn = self.leading = False
+        self.last_valve = 0
+        self.ref_then = self.look_ref = self.last_ref
+        self.is_row = self.rows = True
+        self.row_at = _since(now_us, q[R_ROW_AT])
+        self.row_dir = q[R_ROW_DIR]
+        self.step_at = _since(now_us, q[R_STEP_AT])
+        self.step_ref = q[R_STEP_REF]
+        self.last_d = q[R_LAST_D]
+        self.row_slope = q[R_ROW_SLOPE]
+        self.lead_until = _since(now_us, q[R_LEAD_UNTIL])
+        if q[R_DUE]:
+            self.residual_due = True
 
     def _plan(self, now_us, bits):
         # After a full update: the window holds while no limit is in play and no tracking runs,
@@ -613,19 +645,102 @@ class InversePlus(Windowed):
                 return
             if ticks_diff(ticks_add(now_us, left), self.wake) < 0:
                 self.wake = ticks_add(now_us, left)
-        self._open(now_us)
+        self._open(self._idle_until(now_us))
 
-    def _open(self, now_us):
+    def _open(self, idle_until):
         # The window's end, decisions and books, as this full update leaves them.
         q = self.q
         until(q, self.wake, self.last_ref)
-        decisions(q, self.next_decision, self._idle_until(now_us), self.ref_then)
+        decisions(q, self.next_decision, idle_until, self.ref_then)
         q[W_N] = self.n
         q[W_SUM] = self.sum
         q[W_BLOCK_AT] = self.block_at & _MASK
         q[W_RATE_AT] = self.rate_at & _MASK
         q[W_RATE_P] = self.rate_p
         q[W_RATE] = self.rate
+
+    def _rows_window(self, now_us, p_pa, bits):
+        # After a row (AIM, the reference new on this tick and the last): with the valves closed
+        # and no armature held, a window that keeps the rows that fire nothing (shared/window.py:
+        # each tested as _is_step, _lead, _swing_base and _fire would, against a dead zone no
+        # larger than the table's there), and any decision for the full update.
+        if not self.keeps_rows or bits or self.timer.state or self.safety.state != OK or self.leading or not self.rows:
+            return False
+        self.wake = ticks_add(now_us, _LONG_US)
+        held = False
+        if self.phase == _RELAX:
+            left = 4 * self.lut.settle_us - self.waited
+            if left <= 0:
+                return False  # the watch ends
+            held = self.waited < self.close_lag_ms * 1000
+            if held:  # until the last close's armature is out (_held_row)
+                left = self.close_lag_ms * 1000 - self.waited
+            self.wake = ticks_add(now_us, left)
+        self._keep_rows(p_pa, held)
+        self._open(now_us)  # every decision is the full update's
+        return True
+
+    def _keep_rows(self, p_pa, held):
+        # The rows' tests: a row's size and timing, the lead's books, and where a pulse aims from.
+        if held:
+            self._keep_held()
+        elif self.phase == _REST and self.has_prev:
+            self._keep_mean()
+        else:
+            self._keep_reading(p_pa)
+        q = self.q
+        lut = self.lut
+        q[R_DIN] = 2 * lut.zmin_in
+        q[R_DOUT] = 2 * lut.zmin_out
+        q[R_SETTLE] = lut.settle_us
+        q[R_ROW_AT] = self.row_at & _MASK
+        q[R_STEP_AT] = self.step_at & _MASK
+        q[R_STEP_REF] = self.step_ref
+        q[R_LAST_D] = self.last_d
+        q[R_ROW_SLOPE] = self.row_slope
+        q[R_LEAD_MS] = self.open_lag_ms + self.close_lag_ms
+        q[R_LEAD_UNTIL] = self.lead_until & _MASK
+        q[R_DUE] = 0
+
+    def _keep_mean(self):
+        # _base at rest: from the last block's mean, against its dead zone.
+        q = self.q
+        hold(q, 0, self.lo_pa, self.hi_pa)
+        q[R_ROWS] = 2
+        q[R_BASE] = self.mean_pa
+        q[R_ZIN] = self.lut.resolution_pa(self.mean_pa, 1)
+        q[R_ZOUT] = self.lut.resolution_pa(self.mean_pa, -1)
+        q[R_SWING] = 0
+
+    def _keep_reading(self, p_pa):
+        # From the reading, within _ROW_BAND_PA of this one, against the least dead zone there;
+        # in a table pulse's give-back span, from its aim against its swing (_swing_base).
+        q = self.q
+        lo = p_pa - _ROW_BAND_PA
+        hi = p_pa + _ROW_BAND_PA
+        lo = lo if lo > self.lo_pa else self.lo_pa
+        hi = hi if hi < self.hi_pa else self.hi_pa
+        hold(q, 0, lo, hi)
+        q[R_ROWS] = 1
+        q[R_ZIN] = self.lut.zone_floor(1, lo, hi)
+        q[R_ZOUT] = self.lut.zone_floor(-1, lo, hi)
+        q[R_SWING] = 0
+        if self.phase == _RELAX and self.blocks < _BACK_BLOCKS and self.watch_back:
+            q[R_SWING] = self.pulse_valve
+            q[R_AIM] = self.aim_pa
+            q[R_AZ] = self.lut.resolution_pa(self.aim_pa, -1 if self.pulse_valve == CHARGE else 1)
+
+    def _keep_held(self):
+        # _held_row's: from the furthest of the close, the reading run on to a close, the aim.
+        q = self.q
+        hold(q, 0, self.lo_pa, self.hi_pa)
+        q[R_ROWS] = 3
+        q[R_BASE] = self.close_pa
+        q[R_AIM] = self.aim_pa
+        q[R_BACK] = 1 if self.watch_back else 0
+        q[R_OPEN_MS] = self.open_lag_ms
+        q[R_CLOSE_MS] = self.close_lag_ms
+        q[R_SWING] = self.pulse_valve
 
     def _idle_until(self, now_us):
         # Until when the coming decisions cannot act (no slope to follow, and a pulse on, no look

@@ -43,16 +43,17 @@ def test_board_cost_json(on_steps):
 
 
 @needs_micropython
-def test_a_reference_with_a_new_value_every_tick_costs_the_table_controllers_a_full_update_each(on_steps):
+def test_a_reference_with_a_new_value_every_tick_costs_inverse_a_full_update_each(on_steps):
     res = board_cost("--reference", "triangle")
     assert res["reference"] == "triangle"
     if not shutil.which("valgrind"):
         pytest.skip("no valgrind: instructions are not counted")
     tri, steps = res["instructions"], on_steps["instructions"]
     for c in "14":
-        # inverse fires and inverse-plus re-aims on every row: several times the instructions
-        assert tri[c]["inverse-plus"] > 3 * steps[c]["inverse-plus"]
+        # inverse runs its full update on every row: several times the instructions; inverse-plus
+        # re-aims and fires on some rows, and its window keeps those that fire nothing
         assert tri[c]["inverse"] > 2 * steps[c]["inverse"]
+        assert 1.2 * steps[c]["inverse-plus"] < tri[c]["inverse-plus"] < tri[c]["inverse"]
         # off follows no reference: its window holds through every row
         assert tri[c]["off"] < 1.1 * steps[c]["off"]
 

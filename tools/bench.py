@@ -1,5 +1,7 @@
 """`make bench`: speed figures, written to BENCHMARKS.md.
 
+    python tools/bench.py [--out BENCHMARKS.md] [--quick] [--only board-cost|firmware|vboard|core|closed-loop]
+
 Every figure is a median over repeats on this (shared, noisy) machine, and each is given beside
 a baseline measured in the same run where the brief asks for a ratio.
 """
@@ -331,8 +333,9 @@ def board_cost_section():
             "tools/board_cost.py gives both).", ""] + board_cost.table(res) + [
             "", "The same per reference (`--reference`): steps every 500 ms (above), a creep in 10 Pa rows every "
             "20 ms, and a triangle with a new value every tick, as a sequence of 1 ms rows or a chirp gives it. "
-            "A reference that moves runs the full update of every controller but `off` on each of its rows, so "
-            "the mean tick rises with the rows' rate:", ""] + board_cost.reference_table(by_ref) + [
+            "A reference that moves runs the full update of the table controllers and hysteresis on its rows "
+            "(inverse-plus's window keeps the rows that fire nothing, once a row follows a row), so the mean tick "
+            "rises with the rows' rate; `off` follows no reference:", ""] + board_cost.reference_table(by_ref) + [
             "", "How the tick is built, and how its cost came down from the emulator's 849 / 3237 us (1 / 4 channels "
             "of inverse-plus, before issue #23): docs/firmware.md, \"The tick on a Pico\".", ""]
 
@@ -415,15 +418,40 @@ def plus_section():
     return ["#" + line if line.startswith("#") else line for line in body]
 
 
+# --only: the sections that can be re-run alone, each replacing its own in --out.
+SECTIONS = {"board-cost": board_cost_section, "firmware": firmware_section, "vboard": vboard_section,
+            "core": core_section, "closed-loop": closed_loop_section}
+
+
+def replace_section(text, section):
+    """text with the section whose heading is section's first line replaced by section."""
+    lines = text.split("\n")
+    if section[0] not in lines:
+        raise SystemExit(f"error: no section {section[0]!r} in the file to replace it in")
+    a = lines.index(section[0])
+    b = next((k for k in range(a + 1, len(lines)) if lines[k].startswith("## ")), len(lines))
+    return "\n".join(lines[:a] + section + lines[b:])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="BENCHMARKS.md")
     ap.add_argument("--quick", action="store_true", help="skip the calibration-plan comparison (minutes)")
+    ap.add_argument("--only", choices=sorted(SECTIONS),
+                    help="re-run one section and replace it in --out, the rest as it was")
     args = ap.parse_args()
+    if args.only:
+        out = Path(args.out)
+        if not out.is_file():
+            raise SystemExit(f"error: {out}: no such file to replace a section in (run without --only first)")
+        out.write_text(replace_section(out.read_text(), SECTIONS[args.only]()))
+        print(f"wrote the {args.only} section of {out}")
+        return
     lines = [
         "# Benchmarks",
         "",
-        "Produced by `make bench` (`python tools/bench.py --out BENCHMARKS.md`). Medians of "
+        "Produced by `make bench` (`python tools/bench.py --out BENCHMARKS.md`; `--only SECTION` re-runs one "
+        "section in place, as the git log says). Medians of "
         f"{REPEATS} repeats; {platform.python_implementation()} {platform.python_version()}, "
         f"{platform.machine()}, 2 shared cores. Re-run it rather than trusting old figures.",
         "",

@@ -829,6 +829,8 @@ def test_after_the_close_lag_the_other_valve_answers_no_swing_short_of_the_aim()
     aim = ctl.aim_pa
     swing = aim + 2000  # the reading, past the aim
     for j in range(k + 1, k + 30):  # the close lag, then rows well short of the reading
+        if j == k + 29:
+            shut(ctl.q)  # a full update, whose books are up to date (the window keeps rows)
         assert ctl.update(j * TICK, swing, 21000 + 10 * j) == 0, j
     assert 7000 < ctl.waited < 100000 and ctl.blocks < 2
     assert ctl.update((k + 30) * TICK, swing, aim - 2000) == DISCHARGE
@@ -880,43 +882,59 @@ def test_plus_opts_by_name_and_their_errors():
             assert False, bad
 
 
-def short_path_run(name, opts, force_full, settle_ms=SETTLE_MS):
-    # A relaxing plant with sensor noise; steps, a creep, a ramp, a sine and a reading over the
-    # ceiling.  Returns the outputs and how many ticks ran the full update.
+def _books(ctl):
+    # A controller's own numbers and flags (its window, table and parts aside), but two: moved,
+    # which each look writes before it reads it (_ready, _nearer), and the window keeps no look;
+    # and wake, the end of a window that may not be opened.
+    return sorted((k, v) for k, v in ctl.__dict__.items() if type(v) in (int, bool) and k not in ("moved", "wake"))
+
+
+def short_path_run(name, opts, settle_ms=SETTLE_MS):
+    # A relaxing plant with sensor noise; steps, a creep, a ramp, a square wave, a reading over
+    # the ceiling and a triangle (1 ms rows that turn).  Runs the controller with its window and
+    # one with it shut on every tick in step: every output, and after each full update of the
+    # first every number and flag, must be the second's.  Returns how many ticks ran the full
+    # update, of how many.
     cfg = config({"plus_opts": opts, "max_pa": 45000, "band_infl_pa": 2000, "band_defl_pa": 1000})
-    lut = Lut(bytearray(synthetic_blob(settle_ms)))
-    ctl = make(name, cfg, lut)
+    luts = Lut(bytearray(synthetic_blob(settle_ms))), Lut(bytearray(synthetic_blob(settle_ms)))
+    ctl, every = make(name, cfg, luts[0]), make(name, cfg, luts[1])
     full = [0]
     inner = ctl.full
 
     def counted(now_us, p_pa, ref_pa):
         full[0] += 1
-        return inner(now_us, p_pa, ref_pa)
+        out = inner(now_us, p_pa, ref_pa)
+        assert _books(ctl) == _books(every), (name, opts, settle_ms, k)
+        return out
 
     ctl.full = counted
     plant = RelaxingPlant(15000, 90, tau_ms=300)
     noise = Lcg(7)
     levels = (15000, 22000, 21000, 30000, 26000, 26200, 47000, 18000)
-    outs = []
     now = ticks_add(0, -20000)  # across the tick wrap
-    for k in range(16000):
+    for k in range(20000):
         if k < 8000:
             ref = levels[k // 1000]
         elif k < 10000:
             ref = 18000 + (k - 8000) // 10  # a creep of 1 Pa per 10 ms
         elif k < 12000:
             ref = 20000 + (k - 10000) * 5  # a ramp of 5 kPa/s
-        else:
+        elif k < 16000:
             ref = 25000 + (3000 if (k // 700) % 2 else -3000)
-        if force_full:
-            shut(ctl.q)
-        out = ctl.update(now, plant.p + noise.below(61) - 30, ref)
+        else:
+            ref = 22000 + 6 * abs((k - 16000) % 2000 - 1000)  # 6 kPa/s up and down
+        p = plant.p + noise.below(61) - 30
+        shut(every.q)
+        want = every.update(now, p, ref)
+        out = ctl.update(now, p, ref)
+        assert out == want, (name, opts, settle_ms, k, out, want)
         plant.step(out)
-        outs.append(out)
         now = ticks_add(now, TICK)
-    learnt = (getattr(ctl, "settle_est_us", 0), getattr(ctl, "pulses", 0), getattr(ctl, "next_decision", 0),
-              bytes(lut.data))
-    return outs, full[0], learnt
+    shut(every.q)
+    every.update(now, plant.p, ref)
+    counted(now, plant.p, ref)  # a full update, which takes the books an open window keeps
+    assert bytes(luts[0].data) == bytes(luts[1].data)  # and learns the same
+    return full[0], k + 2
 
 
 def test_the_quiet_window_changes_no_output():
@@ -926,12 +944,11 @@ def test_the_quiet_window_changes_no_output():
     # A table that settles in 4 s has RESIDUAL cut its pulses short (the window's CEIL and FLOOR).
     for name, opts, settle_ms in (("off", 0, SETTLE_MS), ("hysteresis", 0, SETTLE_MS), ("inverse", 0, SETTLE_MS),
                                   ("inverse-plus", ALL, SETTLE_MS), ("inverse-plus", RESIDUAL | ADAPT, SETTLE_MS),
-                                  ("inverse-plus", RESIDUAL | ADAPT, 4000), ("inverse-plus", 0, SETTLE_MS)):
-        outs, full, learnt = short_path_run(name, opts, False, settle_ms)
-        want, all_full, want_learnt = short_path_run(name, opts, True, settle_ms)
-        assert all_full == len(want)
-        assert outs == want and learnt == want_learnt, (name, opts, settle_ms)
-        assert full < len(want) // 2, (name, opts, settle_ms, full)  # most ticks were quiet
+                                  ("inverse-plus", RESIDUAL | ADAPT, 4000), ("inverse-plus", 0, SETTLE_MS),
+                                  ("inverse-plus", DEFAULT, SETTLE_MS), ("inverse-plus", DEFAULT, 4000),
+                                  ("inverse-plus", RESIDUAL | AIM, SETTLE_MS)):
+        full, ticks = short_path_run(name, opts, settle_ms)
+        assert full < ticks // 2, (name, opts, settle_ms, full)  # most ticks were quiet
 
 
 def test_an_error_left_against_rows_that_stop_is_corrected_once_they_are_a_settle_time_old():
@@ -951,19 +968,29 @@ def test_an_error_left_against_rows_that_stop_is_corrected_once_they_are_a_settl
     assert 2100 + SETTLE_MS <= first <= 2100 + SETTLE_MS + 20, first
 
 
-def test_a_reference_new_on_every_tick_opens_no_window_that_could_not_hold():
-    # On a chirp or 1 ms rows every tick is a full update (the reference moved), and opening the
-    # window after it would only cost the board time: from the second such tick on it stays shut,
-    # and once the reference holds the window opens again.  (Its outputs are those of the full
-    # update on every tick: test_the_quiet_window_changes_no_output.)
+def test_rows_that_fire_nothing_are_kept_by_the_window():
+    # On a ramp of 1 ms rows (3 kPa/s) every tick moves the reference; with AIM (the default) the
+    # window keeps the rows that fire nothing, so most of them cost no full update, and once the
+    # reference holds the window opens as before.  (Its outputs are those of the full update on
+    # every tick: test_the_quiet_window_changes_no_output.)
     ctl = make("inverse-plus", config(), Lut(bytearray(synthetic_blob())))
+    full = [0, 0]
+    inner = ctl.full
+
+    def counted(now_us, p_pa, ref_pa):
+        full[0 if ref_pa != 20900 else 1] += 1
+        return inner(now_us, p_pa, ref_pa)
+
+    ctl.full = counted
     plant = RelaxingPlant(20000)
     now = 0
-    shut_ticks = []
+    kept = 0
     for k in range(600):
         ref = 20000 + (k * 3 if k < 300 else 900)  # 3 kPa/s for 0.3 s, then a hold
         plant.step(ctl.update(now, plant.p, ref))
-        shut_ticks.append(ctl.q[0] == 0)
+        kept += ctl.q[0] != 0 and k < 300
         now = ticks_add(now, TICK)
-    assert all(shut_ticks[2:300])
-    assert not any(shut_ticks[302:])
+    assert full[0] < 300 // 3, full  # rows: most kept
+    assert kept > 200, kept
+    assert full[1] < 30, full  # the hold: quiet as before
+    assert ctl.q[0] != 0

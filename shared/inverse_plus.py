@@ -661,9 +661,9 @@ class InversePlus(Windowed):
 
     def _rows_window(self, now_us, p_pa, bits):
         # After a row (AIM, the reference new on this tick and the last): with the valves closed
-        # and no armature held, a window that keeps the rows that fire nothing (shared/window.py:
-        # each tested as _is_step, _lead, _swing_base and _fire would, against a dead zone no
-        # larger than the table's there), and any decision for the full update.
+        # and no lead under way, a window that keeps the rows that fire nothing (shared/window.py:
+        # each tested as _is_step, _lead, _swing_base, _held_row and _fire would, against a dead
+        # zone no larger than the table's there), and any decision for the full update.
         if not self.keeps_rows or bits or self.timer.state or self.safety.state != OK or self.leading or not self.rows:
             return False
         self.wake = ticks_add(now_us, _LONG_US)

@@ -20,8 +20,10 @@
 # is a row and fires nothing, tested as the full update would test it: smaller than DIN/DOUT,
 # within SETTLE of the last row and 1.._ROW_MS ms after the last step; led by the rows' slope
 # for LEAD_MS; and aimed from the reading (ROWS 1) or BASE (2), or from the swing's AIM, with
-# an error inside ZIN/ZOUT (AZ), or against the rows and not far.  It writes what the full
-# update would have kept of each row (ROW_AT .. HELD), which that update reads back.
+# an error inside ZIN/ZOUT (AZ), or against the rows and not far; or, with the last close's
+# armature held (3), one whose lead does not pass the furthest of BASE (the close), the
+# reading run on at the rate for CLOSE_MS, and AIM.  It writes what the full update would have
+# kept of each row (ROW_AT .. HELD), which that update reads back.
 
 
 from array import array
@@ -83,8 +85,8 @@ _SIZE = const(47)
 BOOKS = (_ON, _REF, _N, _SUM, _BLOCK_AT, _RATE_AT, _RATE_P, _RATE, _NEXT)  # what a full update reads back
 ROWS = (_ROWS, _DIN, _DOUT, _SETTLE, _ROW_AT, _STEP_AT, _STEP_REF, _LAST_D, _ROW_SLOPE, _LEAD_MS, _ZIN, _ZOUT,
         _BASE, _SWING, _AIM, _AZ, _ROW_DIR, _LEAD_UNTIL, _DUE, _HELD, _OPEN_MS, _CLOSE_MS, _BACK)  # inverse-plus's
-_ROW_MS = const(100)  # shared/inverse_plus.py's: a step this close to the last is a row
-_SLOPE_MAX = const(1 << 19)  # ... and its slope's clamp
+_ROW_MS = const(100)  # shared/inverse_plus.py's: a step this close to the last is a row ...
+_SLOPE_MAX = const(1 << 19)  # ... and its slope's clamp (viper folds only its own: tests/test_tick.py)
 _MASK = const(0x3FFFFFFF)
 _HALF = const(0x20000000)
 

@@ -14,12 +14,14 @@ _SCALE_MAX = const(1024)  # never stretch a pulse more than 4x (near equal press
 _SCALE_MIN = const(64)
 
 
-def isqrt(n):
-    # Largest x with x*x <= n, for 0 <= n < 2**30 (Newton from above; no allocation).
+def isqrt(n, x=0):
+    # Largest x with x*x <= n, for 0 <= n < 2**30 (Newton from above; no allocation), from x
+    # if given (any x with x*x >= n: each step lands between the root and the last), else n.
     if n <= 0:
         return 0
-    x = n
-    y = (x + 1) >> 1
+    if x <= 0:
+        x = n
+    y = (x + n // x) >> 1
     while y < x:
         x = y
         y = (x + n // x) >> 1
@@ -39,7 +41,7 @@ def flow(up_gauge_pa, down_gauge_pa):
         phi = 1000
     else:
         q = (r - 500) * 2
-        phi = isqrt(1000000 - q * q)
+        phi = isqrt(1000000 - q * q, 1000)  # from 1000: 1-5 steps for r up to 0.99, not 11-13
     return (up // 1000) * phi
 
 

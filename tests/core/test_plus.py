@@ -461,6 +461,8 @@ def test_supply_compensation_lengthens_charges_at_a_weak_supply():
     for n in range(0, 5000, 7):
         r = isqrt(n)
         assert r * r <= n < (r + 1) * (r + 1)
+    for n in range(0, 1000001, 997):  # from any start at or above the root, the same root
+        assert isqrt(n, 1000) == isqrt(n) == isqrt(n, isqrt(n)), n
     assert scale(100000, 100000, 30000) == SCALE_ONE
     s70 = scale(100000, 70000, 30000)
     assert 256 < s70 <= 1024

@@ -89,7 +89,7 @@ from shared.pulse import PULSE, SETTLE, PulseTimer
 from shared.safety import OK
 from shared.supply import SCALE_ONE, scale
 from shared.valves import CHARGE, DISCHARGE
-from shared.window import BOOKS, ROWS, books, ceiling, decisions, floor, hold, shut, small_moves, until, window
+from shared.window import BAND, BOOKS, ROWS, books, ceiling, decisions, floor, hold, shut, small_moves, until, window
 from shared.windowed import Windowed
 
 RESIDUAL = const(1)
@@ -172,6 +172,7 @@ _RELAX = const(1)
 _MASK = const((1 << 30) - 1)  # the window keeps ticks to 30 bits
 _HALF = const(1 << 29)
 W_ON, W_REF, W_N, W_SUM, W_BLOCK_AT, W_RATE_AT, W_RATE_P, W_RATE, W_NEXT = BOOKS
+W_LO, W_HI = BAND
 (R_ROWS, R_DIN, R_DOUT, R_SETTLE, R_ROW_AT, R_STEP_AT, R_STEP_REF, R_LAST_D, R_ROW_SLOPE, R_LEAD_MS, R_ZIN, R_ZOUT,
  R_BASE, R_SWING, R_AIM, R_AZ, R_ROW_DIR, R_LEAD_UNTIL, R_DUE, R_HELD, R_OPEN_MS, R_CLOSE_MS, R_BACK) = ROWS
 _ROW_BAND_PA = const(2000)  # a window that keeps rows holds while the reading stays this near where it
@@ -588,6 +589,8 @@ class InversePlus(Windowed):
                 shut(self.q)
         else:
             self._plan(now_us, bits)
+            if self.keeps_rows and self.q[W_ON]:
+                self._plan_rows(p_pa, bits)
         self.moving = moving
         return bits
 
@@ -620,6 +623,7 @@ class InversePlus(Windowed):
         self.last_d = q[R_LAST_D]
         self.row_slope = q[R_ROW_SLOPE]
         self.lead_until = _since(now_us, q[R_LEAD_UNTIL])
+        self.seen_ref = self.last_ref  # (only _rest_idle's plan reads it)
         if q[R_DUE]:
             self.residual_due = True
 
@@ -634,7 +638,8 @@ class InversePlus(Windowed):
         if self.safety.state != OK or self.tracking or bits != t.valve or t.state == SETTLE:
             shut(q)
             return
-        self.wake = ticks_add(now_us, _LONG_US)
+        # the lead's end: _unlead clears the rows' slope there, before a row reads it (_lead)
+        self.wake = self.lead_until if self.leading else ticks_add(now_us, _LONG_US)
         hold(q, bits, self.lo_pa, self.hi_pa)
         if bits:
             self._plan_pulse(bits)
@@ -646,6 +651,20 @@ class InversePlus(Windowed):
             if ticks_diff(ticks_add(now_us, left), self.wake) < 0:
                 self.wake = ticks_add(now_us, left)
         self._open(self._idle_until(now_us))
+
+    def _plan_rows(self, p_pa, bits):
+        # The window of a plan with the valves closed keeps the rows that fire nothing too (a
+        # creep's, which come after quiet ticks), as _rows_window's, within its own band.
+        if bits or self.timer.state or not self.rows or self.leading:
+            return
+        q = self.q
+        if self.phase == _REST and self.has_prev:
+            self._keep_mean()
+        elif self.phase == _RELAX and self.waited < self.close_lag_ms * 1000:
+            return  # the held armature's rows: _rows_window's, which ends with the lag
+        else:
+            self._keep_reading(p_pa, q[W_LO], q[W_HI])
+        self._row_books()
 
     def _open(self, idle_until):
         # The window's end, decisions and books, as this full update leaves them.
@@ -685,9 +704,13 @@ class InversePlus(Windowed):
         if held:
             self._keep_held()
         elif self.phase == _REST and self.has_prev:
+            hold(self.q, 0, self.lo_pa, self.hi_pa)
             self._keep_mean()
         else:
-            self._keep_reading(p_pa)
+            self._keep_reading(p_pa, self.lo_pa, self.hi_pa)
+        self._row_books()
+
+    def _row_books(self):
         q = self.q
         lut = self.lut
         q[R_DIN] = 2 * lut.zmin_in
@@ -705,21 +728,19 @@ class InversePlus(Windowed):
     def _keep_mean(self):
         # _base at rest: from the last block's mean, against its dead zone.
         q = self.q
-        hold(q, 0, self.lo_pa, self.hi_pa)
         q[R_ROWS] = 2
         q[R_BASE] = self.mean_pa
         q[R_ZIN] = self.lut.resolution_pa(self.mean_pa, 1)
         q[R_ZOUT] = self.lut.resolution_pa(self.mean_pa, -1)
         q[R_SWING] = 0
 
-    def _keep_reading(self, p_pa):
-        # From the reading, within _ROW_BAND_PA of this one, against the least dead zone there;
-        # in a table pulse's give-back span, from its aim against its swing (_swing_base).
+    def _keep_reading(self, p_pa, lo, hi):
+        # From the reading, within _ROW_BAND_PA of this one (and lo..hi), against the least dead
+        # zone there; in a table pulse's give-back span, from its aim against its swing
+        # (_swing_base).
         q = self.q
-        lo = p_pa - _ROW_BAND_PA
-        hi = p_pa + _ROW_BAND_PA
-        lo = lo if lo > self.lo_pa else self.lo_pa
-        hi = hi if hi < self.hi_pa else self.hi_pa
+        lo = lo if lo > p_pa - _ROW_BAND_PA else p_pa - _ROW_BAND_PA
+        hi = hi if hi < p_pa + _ROW_BAND_PA else p_pa + _ROW_BAND_PA
         hold(q, 0, lo, hi)
         q[R_ROWS] = 1
         q[R_ZIN] = self.lut.zone_floor(1, lo, hi)
@@ -810,8 +831,6 @@ class InversePlus(Windowed):
         t = self.timer
         if ticks_diff(t.deadline, self.wake) < 0:
             self.wake = t.deadline
-        if self.leading and ticks_diff(self.lead_until, self.wake) < 0:
-            self.wake = self.lead_until
         cap = ticks_add(self.safety.opened_at, self.safety.max_on_us)
         if ticks_diff(cap, self.wake) < 0:
             self.wake = cap

@@ -83,6 +83,7 @@ _CLOSE_MS = const(45)
 _BACK = const(46)
 _SIZE = const(47)
 BOOKS = (_ON, _REF, _N, _SUM, _BLOCK_AT, _RATE_AT, _RATE_P, _RATE, _NEXT)  # what a full update reads back
+BAND = (_LO, _HI)
 ROWS = (_ROWS, _DIN, _DOUT, _SETTLE, _ROW_AT, _STEP_AT, _STEP_REF, _LAST_D, _ROW_SLOPE, _LEAD_MS, _ZIN, _ZOUT,
         _BASE, _SWING, _AIM, _AZ, _ROW_DIR, _LEAD_UNTIL, _DUE, _HELD, _OPEN_MS, _CLOSE_MS, _BACK)  # inverse-plus's
 _ROW_MS = const(100)  # shared/inverse_plus.py's: a step this close to the last is a row ...

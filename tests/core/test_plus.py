@@ -885,15 +885,17 @@ def test_plus_opts_by_name_and_their_errors():
 
 
 def _books(ctl):
-    # A controller's own numbers and flags (its window, table and parts aside), but two: moved,
+    # A controller's own numbers and flags (its window, table and parts aside), but moved,
     # which each look writes before it reads it (_ready, _nearer), and the window keeps no look;
-    # and wake, the end of a window that may not be opened.
-    return sorted((k, v) for k, v in ctl.__dict__.items() if type(v) in (int, bool) and k not in ("moved", "wake"))
+    # and what only plans its window: its end, and the band at rest it finds on a second plan.
+    return sorted((k, v) for k, v in ctl.__dict__.items()
+                  if type(v) in (int, bool) and k not in ("moved", "wake", "seen_ref", "band_ref", "band_lo", "band_hi"))
 
 
 def short_path_run(name, opts, settle_ms=SETTLE_MS):
     # A relaxing plant with sensor noise; steps, a creep, a ramp, a square wave, a reading over
-    # the ceiling and a triangle (1 ms rows that turn).  Runs the controller with its window and
+    # the ceiling, a triangle (1 ms rows that turn) and a staircase whose rows come 20 and 50 ms
+    # apart (a lead ends between them).  Runs the controller with its window and
     # one with it shut on every tick in step: every output, and after each full update of the
     # first every number and flag, must be the second's.  Returns how many ticks ran the full
     # update, of how many.
@@ -914,7 +916,7 @@ def short_path_run(name, opts, settle_ms=SETTLE_MS):
     noise = Lcg(7)
     levels = (15000, 22000, 21000, 30000, 26000, 26200, 47000, 18000)
     now = ticks_add(0, -20000)  # across the tick wrap
-    for k in range(20000):
+    for k in range(22000):
         if k < 8000:
             ref = levels[k // 1000]
         elif k < 10000:
@@ -923,8 +925,10 @@ def short_path_run(name, opts, settle_ms=SETTLE_MS):
             ref = 20000 + (k - 10000) * 5  # a ramp of 5 kPa/s
         elif k < 16000:
             ref = 25000 + (3000 if (k // 700) % 2 else -3000)
-        else:
+        elif k < 20000:
             ref = 22000 + 6 * abs((k - 16000) % 2000 - 1000)  # 6 kPa/s up and down
+        else:
+            ref = 22000 + 300 * ((k - 20000) // 70 * 2 + (1 if (k - 20000) % 70 >= 20 else 0))
         p = plant.p + noise.below(61) - 30
         shut(every.q)
         want = every.update(now, p, ref)
@@ -977,11 +981,11 @@ def test_rows_that_fire_nothing_are_kept_by_the_window():
     # every tick: test_the_quiet_window_changes_no_output.)
     ctl = make("inverse-plus", config(), Lut(bytearray(synthetic_blob())))
     full = [0, 0]
-    inner = ctl.full
+    inner = [ctl.full]
 
     def counted(now_us, p_pa, ref_pa):
         full[0 if ref_pa != 20900 else 1] += 1
-        return inner(now_us, p_pa, ref_pa)
+        return inner[0](now_us, p_pa, ref_pa)
 
     ctl.full = counted
     plant = RelaxingPlant(20000)
@@ -996,3 +1000,19 @@ def test_rows_that_fire_nothing_are_kept_by_the_window():
     assert kept > 200, kept
     assert full[1] < 30, full  # the hold: quiet as before
     assert ctl.q[0] != 0
+    # A creep, 10 Pa rows every 20 ms after a hold: the window opened after the hold's quiet
+    # ticks keeps the rows too, where they fire nothing (all 149 rows ran the full update before).
+    ctl = make("inverse-plus", config(), Lut(bytearray(synthetic_blob())))
+    inner[0] = ctl.full
+    ctl.full = counted
+    plant = Plant(20000)
+    on_rows = [0, 0]
+    for k in range(6000):
+        ref = 20000 if k < 3000 else 20000 + 10 * ((k - 3000) // 20)
+        before = full[0] + full[1]
+        plant.step(ctl.update(now, plant.p, ref))
+        if k > 3000 and (k - 3000) % 20 == 0:
+            on_rows[0] += 1
+            on_rows[1] += full[0] + full[1] - before
+        now = ticks_add(now, TICK)
+    assert on_rows[0] == 149 and on_rows[1] < on_rows[0] // 2, on_rows

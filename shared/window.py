@@ -219,8 +219,8 @@ def quiet(q, now_us: int, p: int, ref: int) -> int:
             s[_RATE] = rate
             s[_RATE_P] = p
             s[_RATE_AT] = now
+    e = _MASK - now  # (now + x) & _MASK is now + x if x <= e else x - e - 1, no intermediate reaching 2**30
     if decide or row:
-        e = _MASK - now  # (now + PERIOD) & _MASK, no intermediate reaching 2**30
         s[_NEXT] = now + s[_PERIOD] if s[_PERIOD] <= e else s[_PERIOD] - e - 1
     if row:
         # the row's books, as the full update would keep them: a decision due, the rows', the lead's
@@ -233,7 +233,8 @@ def quiet(q, now_us: int, p: int, ref: int) -> int:
         s[_LAST_D] = dl
         s[_ROW_SLOPE] = slope
         if led:
-            s[_LEAD_UNTIL] = (now + 2000 * dt + 1000) & _MASK
+            dt = 2000 * dt + 1000  # no row by then: the reference stopped (_lead)
+            s[_LEAD_UNTIL] = now + dt if dt <= e else dt - e - 1
         if owed:
             s[_DUE] = 1
         s[_HELD] = 1

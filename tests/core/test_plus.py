@@ -6,7 +6,7 @@ from shared.adapt import NONMONO, OUTSIDE, Adapter
 from shared.blob import reseal
 from shared.compat import ticks_add
 from shared.controllers import config, make
-from shared.inverse_plus import ADAPT, AIM, ALL, DEFAULT, ECONOMY, RESIDUAL, SUPPLY, TRACK, parse_opts
+from shared.inverse_plus import ADAPT, AIM, ALL, DEFAULT, ECONOMY, R_HELD, RESIDUAL, SUPPLY, TRACK, parse_opts
 from shared.lut import Lut
 from shared.pulse import PULSE
 from shared.safety import OVER
@@ -972,6 +972,26 @@ def test_an_error_left_against_rows_that_stop_is_corrected_once_they_are_a_settl
     outs = run(ctl, plant, lambda k: 20100, SETTLE_MS + 500, start=2150 * TICK)
     first = outs.index(DISCHARGE) + 2150  # the tick it opens
     assert 2100 + SETTLE_MS <= first <= 2100 + SETTLE_MS + 20, first
+
+
+def test_rows_kept_across_the_tick_wrap_allocate_nothing():
+    # The window that keeps rows writes ticks (the next decision, the lead's end) without an
+    # intermediate reaching 2**30, where a 32-bit port's bytecode would allocate a big int.
+    ctl = make("inverse-plus", config(), Lut(bytearray(synthetic_blob())))
+    plant = RelaxingPlant(20000)
+    kept = [0]
+
+    def loop():
+        now = ticks_add(0, -1500 * TICK)
+        for k in range(3000):
+            plant.step(ctl.update(now, plant.p, 20000 + 6 * abs(k % 1000 - 500)))  # 6 kPa/s up and down
+            if ctl.q[0] and ctl.q[R_HELD]:
+                kept[0] += 1
+            now = ticks_add(now, TICK)
+        return kept[0]
+
+    ctl.update(ticks_add(0, -1501 * TICK), plant.p, 20000)
+    assert locked(loop) > 1000
 
 
 def test_rows_that_fire_nothing_are_kept_by_the_window():

@@ -657,14 +657,9 @@ class InversePlus(Windowed):
         # creep's, which come after quiet ticks), as _rows_window's, within its own band.
         if bits or self.timer.state or not self.rows or self.leading:
             return
-        q = self.q
-        if self.phase == _REST and self.has_prev:
-            self._keep_mean()
-        elif self.phase == _RELAX and self.waited < self.close_lag_ms * 1000:
+        if self.phase == _RELAX and self.waited < self.close_lag_ms * 1000:
             return  # the held armature's rows: _rows_window's, which ends with the lag
-        else:
-            self._keep_reading(p_pa, q[W_LO], q[W_HI])
-        self._row_books()
+        self._keep_rows(p_pa, False)
 
     def _open(self, idle_until):
         # The window's end, decisions and books, as this full update leaves them.
@@ -695,19 +690,20 @@ class InversePlus(Windowed):
             if held:  # until the last close's armature is out (_held_row)
                 left = self.close_lag_ms * 1000 - self.waited
             self.wake = ticks_add(now_us, left)
+        hold(self.q, 0, self.lo_pa, self.hi_pa)
         self._keep_rows(p_pa, held)
         self._open(now_us)  # every decision is the full update's
         return True
 
     def _keep_rows(self, p_pa, held):
-        # The rows' tests: a row's size and timing, the lead's books, and where a pulse aims from.
+        # The rows' tests, in a window open with the valves closed: a row's size and timing, the
+        # lead's books, and where a pulse aims from.
         if held:
             self._keep_held()
         elif self.phase == _REST and self.has_prev:
-            hold(self.q, 0, self.lo_pa, self.hi_pa)
             self._keep_mean()
         else:
-            self._keep_reading(p_pa, self.lo_pa, self.hi_pa)
+            self._keep_reading(p_pa)
         self._row_books()
 
     def _row_books(self):
@@ -734,13 +730,13 @@ class InversePlus(Windowed):
         q[R_ZOUT] = self.lut.resolution_pa(self.mean_pa, -1)
         q[R_SWING] = 0
 
-    def _keep_reading(self, p_pa, lo, hi):
-        # From the reading, within _ROW_BAND_PA of this one (and lo..hi), against the least dead
-        # zone there; in a table pulse's give-back span, from its aim against its swing
-        # (_swing_base).
+    def _keep_reading(self, p_pa):
+        # From the reading, within _ROW_BAND_PA of this one (and the window's band), against the
+        # least dead zone there; in a table pulse's give-back span, from its aim against its
+        # swing (_swing_base).
         q = self.q
-        lo = lo if lo > p_pa - _ROW_BAND_PA else p_pa - _ROW_BAND_PA
-        hi = hi if hi < p_pa + _ROW_BAND_PA else p_pa + _ROW_BAND_PA
+        lo = q[W_LO] if q[W_LO] > p_pa - _ROW_BAND_PA else p_pa - _ROW_BAND_PA
+        hi = q[W_HI] if q[W_HI] < p_pa + _ROW_BAND_PA else p_pa + _ROW_BAND_PA
         hold(q, 0, lo, hi)
         q[R_ROWS] = 1
         q[R_ZIN] = self.lut.zone_floor(1, lo, hi)
@@ -754,7 +750,6 @@ class InversePlus(Windowed):
     def _keep_held(self):
         # _held_row's: from the furthest of the close, the reading run on to a close, the aim.
         q = self.q
-        hold(q, 0, self.lo_pa, self.hi_pa)
         q[R_ROWS] = 3
         q[R_BASE] = self.close_pa
         q[R_AIM] = self.aim_pa

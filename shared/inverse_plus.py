@@ -1026,9 +1026,13 @@ class InversePlus(Windowed):
     def _aim(self, now_us, p_pa, ref_pa):
         # AIM (see the header): re-time the table pulse under way for the reference as it is now,
         # from the reading it started at, unless the reading, run on to a close now, is there
-        # already (the table's pulse runs long here): then close.  False where no table pulse
-        # runs, the new aim lies behind its start or inside the dead zone from there, its time
-        # has run, or the reading itself is past the reference.
+        # already (the table's pulse runs long here): then close.  A new aim inside the dead
+        # zone from the start takes the shortest pulse where that lands nearer (_nearer's rule),
+        # and one whose time has run closes: the pulse is already open, and fired afresh from
+        # the reading, which its air has not reached yet, it ran on by what it had been open
+        # (zoo:9 on zoo:chirp:1: 1 ms more at 32.7 kPa, a 2.2 kPa jump for a 0.2 kPa aim).
+        # False where no table pulse runs, the new aim lies behind its start, or the reading
+        # itself is past the reference.
         t = self.timer
         err = ref_pa - self.start_pa
         charge = t.valve == CHARGE
@@ -1046,8 +1050,11 @@ class InversePlus(Windowed):
             self._close_now(now_us, p_pa)
             return True
         on_us = self.lut.on_time_us(self.start_pa, err)
+        if on_us <= 0:
+            on_us = self._shortest(self.start_pa, err, 4)
         if on_us <= 0 or not t.retime(now_us, self._scaled(t.valve, on_us, self.start_pa, err)):
-            return False
+            self._close_now(now_us, p_pa)
+            return True
         self.last_valve = t.valve
         self.aim_pa = ref_pa
         self._cut(t.valve, ref_pa)

@@ -724,6 +724,25 @@ def test_aim_re_times_the_pulse_under_way_for_a_moving_reference():
         assert ctl.update(2000, 20100, 19000) != CHARGE
 
 
+def test_aim_keeps_the_pulse_under_way_where_the_new_aim_needs_less_than_it_has():
+    # A new aim inside the dead zone from the pulse's start takes the shortest pulse (past half
+    # the zone) or closes; one shorter than the pulse has run closes.  Neither starts the valve
+    # afresh from the reading, which the air of the pulse already open has not reached.
+    lut = Lut(synthetic_blob())
+    z = lut.resolution_pa(20000, 1)
+    for ref, on_us in ((20000 + z * 3 // 4, lut.on_time_us(20000, z)), (20000 + z // 4, 0)):
+        ctl = plus(RESIDUAL | AIM)
+        assert ctl.update(0, 20000, 21000) == CHARGE
+        assert (ctl.update(TICK, 20000, ref) == CHARGE) == (on_us > 0), ref
+        if on_us:
+            assert ctl.timer.started == 0 and ctl.timer.on_us == on_us
+    ctl = plus(RESIDUAL | AIM)
+    run(ctl, Plant(20000, 0), lambda k: 21000, 22)  # a pulse of 22.7 ms, 22 ms on; nothing moves yet
+    assert ctl.timer.state == PULSE
+    assert ctl.update(22 * TICK, 20000, 20000 + z + 10) != CHARGE  # 21.9 ms would do: close
+    assert ctl.timer.started == 0
+
+
 def test_aim_allows_for_the_reading_running_ahead_by_the_calibrations_overshoot():
     # A reading past the reference, but by less than the calibration's overshoot (the blob's
     # overshoot_pct) of the change so far, is the wall's transient: the charge goes on, re-timed.

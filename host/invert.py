@@ -157,7 +157,7 @@ def forward_grid(samples, valve, p_axis=P_AXIS):
         if len(p) > 1:
             hi = np.clip(np.searchsorted(p, rows), 1, len(p) - 1)
             told[:, k] |= (rows >= p[0]) & (rows <= p[-1]) & (p[hi] - p[hi - 1] <= (SHORT_SPAN_PA if t < T_MIN_US else SPAN_PA))
-        ok = near <= FAR_PA
+        ok = (near <= FAR_PA) | told[:, k]  # told midway between two short-rung samples 17 kPa apart too
         grid[ok, k] = est[ok]
         counts[ok, k] = 1.0 / (1.0 + near[ok] / 1000.0)
     # Between on-times that tell a row, interpolating along the row beats copying a sample from

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from host.invert import E_AXIS, FINE_STEPS, SECANT_PA, SPAN_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
+from host.invert import E_AXIS, FAR_PA, FINE_STEPS, SECANT_PA, SPAN_PA, errors_pa, extend, forward_grid, invert_valve, overshoot_pct, pava, rows_pa
 from host.plans import (ESTIMATE_EVERY, PAPER_PRESSURES_PA, RIG_TIME_RATIO, SEEK_EVERY, SHORT_MOVE_PA,
                         SHORT_FINE_US, SHORT_PRESSURES_PA, SHORT_REFINE, SHORT_RUNGS_US, SHORT_STEP_US, FastPlan, PaperPlan)
 from host.rig import Sample
@@ -206,13 +206,18 @@ def test_a_sparse_rung_leaves_the_rows_between_its_samples_to_its_neighbours():
 def test_a_short_rung_tells_the_rows_between_the_plans_short_pressures():
     # The fast plan measures a rung under 20 ms at SHORT_PRESSURES_PA only, 15 kPa apart: the rows
     # between take its change across the pressures, not along on-time from rungs milliseconds away.
+    # The samples land up to SHORT_NEAR_PA off those pressures, so two can be 17 kPa apart, and
+    # the rows midway 8.5 kPa from either (past FAR_PA): they too take the change between them
+    # (until they did, zoo:3's charge at 32.5 kPa had a dead zone of 1.5 kPa, its neighbours 0.1).
     full = [sample(CHARGE, t, p0, t // 4) for t in (4000, 20000) for p0 in range(0, 55001, 2500)]
-    short = [sample(CHARGE, 6000, p0 + 400, 3000 - p0 // 50) for p0 in SHORT_PRESSURES_PA]
+    at = [p0 + (1000 if i % 2 == 0 else -1000) for i, p0 in enumerate(SHORT_PRESSURES_PA)]
+    short = [sample(CHARGE, 6000, p, 3000 - p // 50) for p in at]
     on, grid, _ = forward_grid(full + short, CHARGE)
     k = list(on).index(6000)
     rows = rows_pa()
-    inside = (rows >= SHORT_PRESSURES_PA[0] + 400) & (rows <= SHORT_PRESSURES_PA[-1] + 400)
-    assert np.allclose(grid[inside, k], 3000 - (rows[inside] - 400) / 50, atol=1)
+    inside = (rows >= at[0]) & (rows <= at[-1])
+    assert (np.min(np.abs(rows[inside, None] - np.array(at)[None, :]), axis=1) > FAR_PA).any()
+    assert np.allclose(grid[inside, k], 3000 - rows[inside] / 50, atol=1)
     # A long rung as sparse is still left to its neighbours (test above).
     assert max(np.diff(SHORT_PRESSURES_PA)) > SPAN_PA
 

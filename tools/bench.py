@@ -1,6 +1,8 @@
 """`make bench`: speed figures, written to BENCHMARKS.md.
 
-    python tools/bench.py [--out BENCHMARKS.md] [--quick] [--only board-cost|firmware|vboard|core|closed-loop]
+    python tools/bench.py [--out BENCHMARKS.md] [--quick] [--only SECTION]
+
+--only takes board-cost, firmware, vboard, core, closed-loop, zoo-plans, zoo, held-out or plus.
 
 Every figure is a median over repeats on this (shared, noisy) machine, and each is given beside
 a baseline measured in the same run where the brief asks for a ratio.
@@ -420,7 +422,8 @@ def plus_section():
 
 # --only: the sections that can be re-run alone, each replacing its own in --out.
 SECTIONS = {"board-cost": board_cost_section, "firmware": firmware_section, "vboard": vboard_section,
-            "core": core_section, "closed-loop": closed_loop_section}
+            "core": core_section, "closed-loop": closed_loop_section, "zoo-plans": zoo_plans_section,
+            "zoo": zoo_section, "held-out": held_out_section, "plus": plus_section}
 
 
 def replace_section(text, section):

@@ -727,20 +727,29 @@ def test_aim_re_times_the_pulse_under_way_for_a_moving_reference():
 def test_aim_keeps_the_pulse_under_way_where_the_new_aim_needs_less_than_it_has():
     # A new aim inside the dead zone from the pulse's start takes the shortest pulse (past half
     # the zone) or closes; one shorter than the pulse has run closes.  Neither starts the valve
-    # afresh from the reading, which the air of the pulse already open has not reached.
+    # afresh from the reading, which the air of the pulse already open has not reached; and
+    # neither allocates.  The reading stays at 20 kPa: nothing has moved yet.
     lut = Lut(synthetic_blob())
     z = lut.resolution_pa(20000, 1)
-    for ref, on_us in ((20000 + z * 3 // 4, lut.on_time_us(20000, z)), (20000 + z // 4, 0)):
-        ctl = plus(RESIDUAL | AIM)
-        assert ctl.update(0, 20000, 21000) == CHARGE
-        assert (ctl.update(TICK, 20000, ref) == CHARGE) == (on_us > 0), ref
-        if on_us:
-            assert ctl.timer.started == 0 and ctl.timer.on_us == on_us
-    ctl = plus(RESIDUAL | AIM)
-    run(ctl, Plant(20000, 0), lambda k: 21000, 22)  # a pulse of 22.7 ms, 22 ms on; nothing moves yet
-    assert ctl.timer.state == PULSE
-    assert ctl.update(22 * TICK, 20000, 20000 + z + 10) != CHARGE  # 21.9 ms would do: close
-    assert ctl.timer.started == 0
+    near, nearer, late = plus(RESIDUAL | AIM), plus(RESIDUAL | AIM), plus(RESIDUAL | AIM)
+    out = array.array("i", [0] * 4)
+    for ctl in (near, nearer, late):
+        ctl.update(0, 20000, 20000)
+
+    def steps():
+        near.update(TICK, 20000, 21000)  # a charge of 22.7 ms
+        out[0] = near.update(2 * TICK, 20000, 20000 + z * 3 // 4)
+        nearer.update(TICK, 20000, 21000)
+        out[1] = nearer.update(2 * TICK, 20000, 20000 + z // 4)
+        for k in range(1, 23):
+            late.update(k * TICK, 20000, 21000)
+        out[2] = late.timer.state
+        out[3] = late.update(23 * TICK, 20000, 20000 + z + 10)  # 21.9 ms would do, 22 ms have run
+
+    locked(steps)
+    assert out[0] == CHARGE and near.timer.started == TICK and near.timer.on_us == lut.on_time_us(20000, z)
+    assert out[1] != CHARGE
+    assert out[2] == PULSE and out[3] != CHARGE and late.timer.started == TICK
 
 
 def test_aim_allows_for_the_reading_running_ahead_by_the_calibrations_overshoot():

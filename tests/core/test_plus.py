@@ -325,7 +325,9 @@ def test_residual_follows_a_creeping_reference_and_tops_up_a_leak():
     # away under a constant reference is topped up once the error is twice the resolution.
     ctl = plus(ALL)
     plant = Plant(20000)
-    run(ctl, plant, lambda k: 20000 + k // 40, 40000)  # 25 Pa/s for 40 s
+    for s in range(40):  # 25 Pa/s for 40 s, a second a run (one run's 40000 outputs took 512 KB
+        # at once, which the unix port's heap, fragmented by the cases before, now and then lacked)
+        run(ctl, plant, lambda k: 20000 + (1000 * s + k) // 40, 1000, 1000 * TICK * s)
     assert abs(plant.p - 21000) < 2 * ctl.lut.resolution_pa(21000, 1), plant.p
     before, worst = ctl.pulses, 0
     for k in range(120000):  # 2 minutes of a 50 Pa/s leak with the reference held

@@ -1,8 +1,6 @@
 """`make bench`: speed figures, written to BENCHMARKS.md.
 
-    python tools/bench.py [--out BENCHMARKS.md] [--quick] [--only SECTION]
-
---only takes board-cost, firmware, vboard, core, closed-loop, zoo-plans, zoo, held-out or plus.
+    python tools/bench.py [--out BENCHMARKS.md] [--quick] [--only SECTION]  (--help lists the sections)
 
 Every figure is a median over repeats on this (shared, noisy) machine, and each is given beside
 a baseline measured in the same run where the brief asks for a ratio.

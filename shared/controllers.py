@@ -23,7 +23,9 @@ DEFAULTS = {
     "plus_opts": DEFAULT,  # inverse-plus: the refinements switched on (bits of shared/inverse_plus.py)
     "band_pa": 0,  # inverse-plus TRACK: band around a moving reference (0: from the table)
     "open_lag_us": 5000,  # ... and the valves' lags it allows for: command to flow,
-    "close_lag_us": 7000,  # ... and command to no flow
+    "close_lag_us": 5000,  # ... and command to no flow (the run-on it predicts at a close: 5 ms
+    # beat the paper valve's 7 ms, its 6 ms delay and half its stroke, across the zoo, and the
+    # measured run-on was worse still: docs/controllers.md, "The lags")
     "adapt_step": 64,  # inverse-plus ADAPT: largest relative table step, in 1/256 (<= 256)
 }
 

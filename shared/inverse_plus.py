@@ -133,8 +133,9 @@ def parse_opts(text):
 # plants (paper-0.6 and paper-0.9, with the paper plan's tables) and not yet derived from a
 # calibration (issue #22): JUMP_PA, _BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA, _RATE_US, _TURN_MS,
 # the band factors _BAND_*_32 (with the fast plan's true dead zone they give a band of 0.4 kPa
-# at 0.9 mm, where the paper plan's gave 7.6), and the valve lags (open_lag_us, close_lag_us:
-# the paper's valves, a 4 or 6 ms delay and a 2 ms stroke).  Of these, JUMP_PA, _TURN_MS and the
+# at 0.9 mm, where the paper plan's gave 7.6), and the valve lags (open_lag_us: the paper's
+# valve, a 4 ms delay and half its 2 ms stroke; close_lag_us 5 ms, chosen on the zoo, not the
+# 7 ms of its close: docs/controllers.md, "The lags").  Of these, JUMP_PA, _TURN_MS and the
 # band factors serve only TRACK and ECONOMY, which DEFAULT leaves off; the settle detection
 # (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA), RESIDUAL's ceiling (_RATE_US, close_lag_us) and AIM's
 # lead and held armature (the valve lags) serve every table, judged on the zoo (BENCHMARKS.md).
@@ -197,7 +198,7 @@ def _meta_int(meta, key):
 
 
 class InversePlus(Windowed):
-    def __init__(self, lut, safety, opts=ALL, period_us=10000, band_pa=0, open_lag_us=5000, close_lag_us=7000,
+    def __init__(self, lut, safety, opts=ALL, period_us=10000, band_pa=0, open_lag_us=5000, close_lag_us=5000,
                  adapt_step=64):
         self.lut = lut
         self.safety = safety

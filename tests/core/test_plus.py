@@ -766,11 +766,16 @@ def test_aim_allows_for_the_reading_running_ahead_by_the_calibrations_overshoot(
             assert ctl.timer.started == 0 and ctl.timer.on_us == ctl.lut.on_time_us(20000, 4100)
 
 
+# The lags these cases count in (a 5 ms open and a 7 ms close lag: a 12 ms lead), whatever the
+# default.
+LAGS = {"open_lag_us": 5000, "close_lag_us": 7000}
+
+
 def test_aim_leads_a_moving_reference_by_the_valves_lags_and_re_aims_where_it_stops():
     # Rows of 10 Pa every ms (10 kPa/s): from the second row on, a pulse aims where the reference
     # will be once the valves have answered (open_lag + close_lag, 12 ms: 120 Pa ahead).  When
     # the rows stop for two of their gaps and a tick, it aims at the reference where it stopped.
-    ctl = plus(RESIDUAL | AIM)
+    ctl = plus(RESIDUAL | AIM, **LAGS)
     lut = ctl.lut
     for k in range(3):
         assert ctl.update(k * TICK, 20000, 22000 + 10 * k) == CHARGE
@@ -781,7 +786,7 @@ def test_aim_leads_a_moving_reference_by_the_valves_lags_and_re_aims_where_it_st
     assert ctl.update(5 * TICK, 20000, 22020) == CHARGE
     assert ctl.timer.started == 0 and ctl.timer.on_us == lut.on_time_us(20000, 2020)
     # Rows 0.1 s apart are steps: no lead.
-    ctl = plus(RESIDUAL | AIM)
+    ctl = plus(RESIDUAL | AIM, **LAGS)
     for k in range(3):
         ctl.update(k * 100 * TICK, 20000, 22000 + 10 * k)
     assert ctl.timer.on_us == lut.on_time_us(20000, 2020) and ctl.timer.started == 200 * TICK
@@ -800,7 +805,7 @@ def test_a_row_within_the_close_lag_counts_the_run_on_of_the_valve_still_held():
     # Rows of 10 Pa a ms; the reading rises 333 kPa/s, so AIM closes the charge once its run-on
     # over the 7 ms close lag (2.3 kPa) reaches the rows' lead.  A real armature holds through
     # that lag: a row in it asks from where the run-on ends, not from the reading.
-    ctl = plus(RESIDUAL | AIM)
+    ctl = plus(RESIDUAL | AIM, **LAGS)
     lut = ctl.lut
     for k in range(3):
         assert ctl.update(k * TICK, 20000, 22000 + 10 * k) == CHARGE
@@ -814,7 +819,7 @@ def test_a_row_within_the_close_lag_counts_the_run_on_of_the_valve_still_held():
     assert ctl.update(10 * TICK, 21000, 22100) == CHARGE
     # A row that outruns the run-on fires within the lag, from where the run-on ends: shorter
     # than the reading would ask for, and aimed without the open lag.
-    ctl = plus(RESIDUAL | AIM)
+    ctl = plus(RESIDUAL | AIM, **LAGS)
     for k in range(3):
         ctl.update(k * TICK, 20000, 22000 + 10 * k)
     ctl.update(3 * TICK, 21000, 22030)
@@ -828,7 +833,7 @@ def test_a_row_within_the_close_lag_counts_a_table_pulse_from_where_it_was_aimed
     # rate at the close can still be the other valve's tail).  A row within the close lag asks
     # from where the pulse was aimed, not from the reading: from the reading it fired the same
     # charge again, and the two ran past the reference together (paper-0.9 on zoo:chirp:1).
-    ctl = plus(RESIDUAL | AIM)
+    ctl = plus(RESIDUAL | AIM, **LAGS)
     lut = ctl.lut
     k = 0
     while ctl.update(k * TICK, 20000, 21000 + 10 * k) == CHARGE:  # rows of 10 Pa a ms; the reading
@@ -851,7 +856,7 @@ def test_after_the_close_lag_the_other_valve_answers_no_swing_short_of_the_aim()
     # discharge; a reference that falls past the aim gets one, from the aim.  Without the rule
     # (or past the 0.1 s) the discharge fires from the reading.
     def charged():
-        ctl = plus(RESIDUAL | AIM)
+        ctl = plus(RESIDUAL | AIM, **LAGS)
         k = 0
         while ctl.update(k * TICK, 20000, 21000 + 10 * k) == CHARGE:
             k += 1

@@ -405,8 +405,9 @@ def held_out_section():
             f"references: {', '.join(sigs)}. "
             "The controllers were changed and judged on the zoo above, except one rule found on a pair here "
             "(inverse-plus fires no pulse against a creep's rows: held-out zoo:25 on zoo:creep:4 see-sawed), "
-            "so the creeps here are not held out for that rule; these check that what was "
-            "measured there carries over.", ""] + zoo.report(results, zoo.CONTROLLERS) + [""]
+            "so the creeps here are not held out for that rule, and inverse-plus's close_lag_us (5 ms, chosen on "
+            "the zoo above) was checked here before it landed (docs/controllers.md, \"The lags\"); these check "
+            "that what was measured there carries over.", ""] + zoo.report(results, zoo.CONTROLLERS) + [""]
 
 
 def plus_section():
@@ -445,7 +446,8 @@ def main():
         out = Path(args.out)
         if not out.is_file():
             raise SystemExit(f"error: {out}: no such file to replace a section in (run without --only first)")
-        out.write_text(replace_section(out.read_text(), SECTIONS[args.only]()))
+        section = SECTIONS[args.only]()  # minutes: read the file after, so another run's section stays
+        out.write_text(replace_section(out.read_text(), section))
         print(f"wrote the {args.only} section of {out}")
         return
     lines = [

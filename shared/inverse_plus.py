@@ -137,7 +137,7 @@ def parse_opts(text):
 # valve, a 4 ms delay and half its 2 ms stroke; close_lag_us 5 ms, chosen on the zoo, not the
 # 7 ms of its close: docs/controllers.md, "The lags").  Of these, JUMP_PA, _TURN_MS and the
 # band factors serve only TRACK and ECONOMY, which DEFAULT leaves off; the settle detection
-# (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA), RESIDUAL's ceiling (_RATE_US, close_lag_us) and AIM's
+# (_BLOCK, _QUIET_*, _EARLY_*, _FLAT_PA), RESIDUAL's ceiling (_RATE_US, _CAP_LAG_MS) and AIM's
 # lead and held armature (the valve lags) serve every table, judged on the zoo (BENCHMARKS.md).
 # _ROW_MS is a fact of references, not of plants (below).
 JUMP_PA = const(500)  # a reference change this large within one tick is a step
@@ -164,6 +164,10 @@ _CUT_SETTLE_US = const(3000000)  # RESIDUAL cuts pulses short only on walls sett
 # time constant passes 1/1.65 of that wait (the squared error of a shortfall held until the look
 # against that of an overshoot decaying); a settle wait is about four time constants, so 2.4 s,
 # and 3 s for the look's own pulse.
+_CAP_LAG_MS = const(7)  # RESIDUAL's charge cap (the safety ceiling, a cut) counts at least the paper
+# valve's own run-on at a close, its 6 ms delay and half its 2 ms stroke, not the shorter close_lag
+# that serves a moving reference best: a ceiling is a limit (at 5 ms the grasp example's 8 -> 30 kPa
+# charge on paper-0.9 ran past a 35 kPa limit and latched the board's fault)
 _ROW_MS = const(100)  # AIM: reference changes this close are the rows of a moving reference (a
 # board's 1 ms ticks, a CSV's 1-20 ms rows), not steps (the zoo holds a step 0.5 s or more; a
 # creep's 0.25 s rows drift slowly enough for RESIDUAL's looks)
@@ -209,6 +213,7 @@ class InversePlus(Windowed):
         self.period_us = period_us
         self.open_lag_ms = open_lag_us // 1000
         self.close_lag_ms = close_lag_us // 1000
+        self.cap_lag_ms = max(self.close_lag_ms, _CAP_LAG_MS)
         if band_pa <= 0:
             # The shortest pulse's change sets how finely a valve can follow: a band of about two
             # of them (ECONOMY) or one and a half.  Its mean over 10-40 kPa, the middle of the
@@ -831,7 +836,7 @@ class InversePlus(Windowed):
         if ticks_diff(cap, self.wake) < 0:
             self.wake = cap
         if self.opts & RESIDUAL and bits == CHARGE:
-            ceiling(self.q, self.cap_pa, self.close_lag_ms)
+            ceiling(self.q, self.cap_pa, self.cap_lag_ms)
         elif self.floor_pa and bits == DISCHARGE:
             floor(self.q, self.floor_pa, self.close_lag_ms)
 
@@ -886,10 +891,9 @@ class InversePlus(Windowed):
             self._close_now(now_us, p_pa)
 
     def _past_cut(self, p_pa):
-        run = self._at_close(p_pa)
         if self.timer.valve == CHARGE:
-            return run >= self.cap_pa
-        return self.floor_pa != 0 and run <= self.floor_pa
+            return p_pa + self.rate * self.cap_lag_ms // 1000 >= self.cap_pa
+        return self.floor_pa != 0 and self._at_close(p_pa) <= self.floor_pa
 
     def _is_step(self, now_us, p_pa, ref_pa):
         # Whether the reference stepped (the first tick counts as one).

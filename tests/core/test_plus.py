@@ -233,6 +233,20 @@ def test_residual_closes_a_charge_short_of_the_ceiling_and_tops_up_from_there():
     assert peak > 30000 and vented > 0  # without it, the safety layer has to vent
 
 
+def test_the_charge_cap_counts_the_valves_own_run_on_whatever_close_lag_aims_with():
+    # The ceiling is a limit: a charge closes once the reading, run on for 7 ms (the paper
+    # valve's run-on) or close_lag if longer, would pass it, however short the close_lag that
+    # aims a moving reference.  The reading rises 500 Pa a ms.
+    ceiling = 30000 - (30000 >> 5)
+    for lag_us, run_on in ((1000, 3500), (5000, 3500), (9000, 4500)):
+        ctl = plus(RESIDUAL, max_pa=30000, close_lag_us=lag_us)
+        p, now = 20000, 0
+        while ctl.update(now, p, 29500) == CHARGE:
+            p += 500
+            now = ticks_add(now, TICK)
+        assert p + run_on >= ceiling > p - 500 + run_on, (lag_us, p)
+
+
 def test_residual_cuts_pulses_short_on_a_slowly_settling_wall_and_tops_up():
     # Half of what a pulse adds comes back over 1.5 s.  With a table that settles in 4 s (past
     # _CUT_SETTLE_US), RESIDUAL closes a charge or a discharge once the reading, less what the

@@ -25,7 +25,8 @@ DEFAULTS = {
     "open_lag_us": 5000,  # ... and the valves' lags it allows for: command to flow,
     "close_lag_us": 5000,  # ... and command to no flow (the run-on it predicts at a close: 5 ms
     # beat the paper valve's 7 ms, its 6 ms delay and half its stroke, across the zoo, and the
-    # measured run-on was worse still: docs/controllers.md, "The lags")
+    # measured run-on was worse still: docs/controllers.md, "The lags"; a charge's cap at the
+    # safety ceiling counts 7 ms at least, _CAP_LAG_MS in shared/inverse_plus.py)
     "adapt_step": 64,  # inverse-plus ADAPT: largest relative table step, in 1/256 (<= 256)
 }
 

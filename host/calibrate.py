@@ -23,6 +23,7 @@ from host.invert import InversionError, build_blob  # noqa: E402
 from host.plans import FAST_BUDGET, RIG_TIME_RATIO, make_plan, t_max_for  # noqa: E402
 from host.samples import SampleLog, SamplesError  # noqa: E402
 from shared.lut import Lut  # noqa: E402
+from shared.valves import CHARGE  # noqa: E402
 from sim.plugin import PlantSpecError, add_plant_options, die  # noqa: E402
 
 SUPPLY_RANGE_KPA = (30.0, 120.0)
@@ -168,7 +169,9 @@ def main(argv=None):
     lut = Lut(blob)
 
     summary = {"out": str(out), "raw": str(raw), "plan": plan.name, "experiments": len(log.samples),
-               "rig_time_s": round(rig_s, 1), "blob_bytes": len(blob), "settle_ms": lut.header["settle_ms"]}
+               "rig_time_s": round(rig_s, 1), "blob_bytes": len(blob), "settle_ms": lut.header["settle_ms"],
+               "along_trajectory": [("charge" if t.valve == CHARGE else "discharge") for t in tables
+                                    if t.along_trajectory]}
     if args.holdout > 0:
         hbar = Progress("held-out check", args.quiet)
         cap = None if args.holdout_max_ms is None else int(args.holdout_max_ms * 1000)
@@ -188,8 +191,9 @@ def main(argv=None):
     else:
         h = summary.get("holdout")
         acc = f", held-out |error| median {h['median_kpa']:.2f} kPa, p95 {h['p95_kpa']:.2f} kPa" if h else ""
+        along = " and ".join(summary["along_trajectory"]) or "neither valve"
         print(f"wrote {out} ({len(blob)} bytes) from {summary['experiments']} experiments in "
-              f"{fmt_s(rig_s)} of rig time{acc}")
+              f"{fmt_s(rig_s)} of rig time{acc}; long pulses timed along the trajectory: {along}")
     return 0
 
 

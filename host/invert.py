@@ -14,7 +14,11 @@ interpolation.  The error axis is fine over the changes of the pulses shorter th
 20 ms (where a valve that opens partly makes its change bend) and coarse beyond.  Where a row's
 pulses start to move the pressure, a still pulse that moved a little lies on the valve's ramp
 and the line to the first that moved holds; one that moved nothing may sit under a cliff, and
-the row starts where the next segment, drawn back, reaches zero.  The change of the shortest
+the row starts where the next segment, drawn back, reaches zero.  Pulses of 50 ms or more move
+the pressure along one trajectory per valve (host/potential.py): where its time potential fits
+the calibration, a long pulse's samples carry to other rows along it, not along a line in
+pressure, and a row interpolates between its on-times, and past its longest, in the
+trajectory's own time, not in pressure.  The change of the shortest
 on-time, or the plan's smallest move if larger, is the row's dead zone; errors below it keep
 the on-time of that change in the cells (the lookup returns 0 there, and interpolates from
 them).  Beyond the largest measured change the on-time is extrapolated along the last
@@ -26,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from host import potential
 from host.plans import SHORT_MOVE_PA, SHORT_NEAR_PA, SHORT_PRESSURES_PA, T_MIN_US
 from shared.blob import build
 from shared.experiment import CLIPPED
@@ -73,6 +78,7 @@ class ValveTable:
     forward_pa: np.ndarray  # rows x on-times: monotone settled |dP| (NaN where no data)
     cells_us: np.ndarray  # rows x errors: the inverse, on-time in us
     dead_zone_pa: np.ndarray  # rows
+    along_trajectory: bool = False  # long pulses inverted along the time potential (host/potential.py)
 
 
 def pava(y, w):
@@ -133,8 +139,9 @@ def errors_pa(e_axis):
     return e0 + np.where(j <= n_fine, fine * j, fine * n_fine + de * (j - n_fine))
 
 
-def forward_grid(samples, valve, p_axis=P_AXIS):
-    """(on-times, rows x on-times |dP| with NaN where unknown, counts) for one valve."""
+def forward_grid(samples, valve, p_axis=P_AXIS, pot=None):
+    """(on-times, rows x on-times |dP| with NaN where unknown, counts) for one valve.  With a
+    time potential (host/potential.py), a long pulse's samples carry to other rows along it."""
     rows = rows_pa(p_axis)
     own = [s for s in samples if s.valve == valve and not s.status & CLIPPED]
     times = np.array(sorted({s.on_us for s in own}), dtype=float)
@@ -153,6 +160,12 @@ def forward_grid(samples, valve, p_axis=P_AXIS):
         else:
             vented = np.minimum(extend(rows, p, d / np.maximum(p - floor, 500.0)), 1.0)
             est = vented * np.maximum(rows - floor, 0.0)
+        # A long pulse's samples carry along the time potential (host/potential.py), down to
+        # VENT_END_PA: a deflation that ended nearer the floor left the trajectory it fitted.
+        along = (p - d >= potential.VENT_END_PA) if floor is not None else np.ones(len(p), bool)
+        if pot is not None and t >= potential.LONG_US and along.any():
+            moved = pot.change(rows, extend(rows, p[along], pot.duration(p[along], d[along], valve)), valve)
+            est = np.where((floor is None) | (rows - moved >= potential.VENT_END_PA), moved, est)
         told[:, k] = near <= NEAR_PA
         if len(p) > 1:
             hi = np.clip(np.searchsorted(p, rows), 1, len(p) - 1)
@@ -202,7 +215,8 @@ def _merge(points, within_pa=300):
 
 
 def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
-    times, grid, weights = forward_grid(samples, valve, p_axis)
+    pot = potential.fit(samples, valve)
+    times, grid, weights = forward_grid(samples, valve, p_axis, pot)
     if len(times) < 2:
         raise InversionError(f"{'charge' if valve == CHARGE else 'discharge'} valve: fewer than 2 on-times measured")
     axis = error_axis(times, grid, e_axis)
@@ -248,6 +262,18 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
         slope = (t[-1] - t[-2]) / max(d[-1] - d[-2], 1e-3)
         beyond = np.minimum(t[-1] + (errors - d[-1]) * slope, t_max_us)
         cells[g] = np.where(errors <= d[-1], inside, np.maximum(beyond, t[-1]))
+        # With a time potential, the pressure moves along it between a row's on-times and past
+        # the longest: what grows with the on-time is the S-time of a change, not the change.
+        # Down to VENT_END_PA only: nearer the vent floor a deflation leaves the trajectory.
+        p_row = rows_pa(p_axis)[g]
+        on_path = np.ones(len(d), bool) if valve == CHARGE else p_row - d >= potential.VENT_END_PA
+        if pot is not None and on_path.sum() >= 2:
+            x = pot.duration(p_row, d[on_path], valve) + np.arange(on_path.sum()) * 1e-6
+            xe = pot.duration(p_row, np.maximum(errors, dead[g]), valve)
+            tt = t[on_path]
+            along = np.where(xe <= x[-1], pchip(np.maximum(xe, x[0]), x, tt), tt[-1] + (xe - x[-1]))
+            reach = (valve == CHARGE) | (p_row - errors >= potential.VENT_END_PA)
+            cells[g] = np.maximum.accumulate(np.where(reach, np.minimum(along, t_max_us), cells[g]))
         # A row whose change stopped growing over the last doubling of the on-time (vented to
         # the floor) answers any larger error with the shortest on-time that gets there, not
         # the valve maximum: the lookup interpolates between rows, and a neighbour's 5 s vent
@@ -265,7 +291,7 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
     for g in np.flatnonzero(~known):
         src = have[np.argmin(np.abs(have - g))]
         cells[g], dead[g], forward[g] = cells[src], dead[src], forward[src]
-    return ValveTable(valve, axis, times, forward, cells, dead)
+    return ValveTable(valve, axis, times, forward, cells, dead, pot is not None)
 
 
 def check_monotone(samples):

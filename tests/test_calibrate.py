@@ -8,6 +8,7 @@ import time
 
 import pytest
 
+from host import holdout
 from host.invert import E_AXIS, FINE_STEPS, P_AXIS
 from host.plans import PaperPlan, t_max_for
 from host.rig import SimRig
@@ -51,6 +52,17 @@ def test_the_fast_table_reaches_across_the_range(fast_0_9):
     for valve, p0, err in ((CHARGE, 5000, 45000), (DISCHARGE, 50000, -45000)):
         s = rig.experiment(valve, lut.on_time_us(p0, err), p0)
         assert abs(s.p_before_pa - p0) <= 500 and abs(s.p_after_pa - (p0 + err)) <= 2000, (valve, s)
+
+
+def test_long_pulses_are_timed_along_the_valves_trajectory(fast_0_9):
+    # At 0.9 mm one trajectory per valve tells where the long pulses settle (host/potential.py),
+    # and the widest vent lands within the table's resolution: along lines between the ladder's
+    # rungs it came 0.44 kPa short of 5 kPa.
+    d, summary = fast_0_9
+    assert summary["along_trajectory"] == ["charge", "discharge"]
+    lut = Lut((d / "lut.bin").read_bytes())
+    s = SimRig(0.9).experiment(DISCHARGE, lut.on_time_us(50000, -45000), 50000)
+    assert abs(s.p_after_pa - (s.p_before_pa + holdout.predicted_dp(lut, s.p_before_pa, DISCHARGE, s.on_us))) <= 250, s
 
 
 def test_the_paper_plans_rig_time_estimated_from_a_fast_sweep_is_within_its_stated_error(fast_0_9):

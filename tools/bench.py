@@ -421,7 +421,8 @@ def plus_section():
 
 # --only: the sections that can be re-run alone, each replacing its own in --out.
 SECTIONS = {"board-cost": board_cost_section, "firmware": firmware_section, "vboard": vboard_section,
-            "core": core_section, "closed-loop": closed_loop_section, "zoo-plans": zoo_plans_section,
+            "core": core_section, "closed-loop": closed_loop_section, "plans": plans_section,
+            "zoo-plans": zoo_plans_section,
             "zoo": zoo_section, "held-out": held_out_section, "plus": plus_section}
 
 

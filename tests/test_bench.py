@@ -26,7 +26,8 @@ def test_only_refuses_a_missing_file_before_measuring(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and "no such file to replace a section in" in r.stderr
     assert not out.exists()
-    r = subprocess.run([sys.executable, "tools/bench.py", "--only", "plans"], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and "invalid choice: 'plans'" in r.stderr
-    assert sorted(SECTIONS) == ["board-cost", "closed-loop", "core", "firmware", "held-out", "plus", "vboard", "zoo",
-                                "zoo-plans"]
+    r = subprocess.run([sys.executable, "tools/bench.py", "--only", "nonesuch"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "invalid choice: 'nonesuch'" in r.stderr
+    assert sorted(SECTIONS) == ["board-cost", "closed-loop", "core", "firmware", "held-out", "plans", "plus", "vboard",
+                                "zoo", "zoo-plans"]

@@ -18,15 +18,15 @@ import numpy as np
 from shared.valves import CHARGE
 
 NODE_PA = 1000  # S is piecewise linear between nodes this far apart
-TOP_PA = 70000
-LONG_US = 50000  # pulses this long: the valve's opening and closing are a few % of the time
+TOP_PA = 70000  # past the table's range: a charge from its top settles above it
+LONG_US = 50000  # pulses this long are mostly the valve held open (its delays: the fit's constant)
 MIN_DP_PA = 1000  # a change this large moves the pressure along S (smaller ones: the sensor's noise)
 VENT_END_PA = 2000  # a deflation that ends below this has run into the vent floor, not along S
 # Weight of neighbouring slopes' difference, in units of one sample's equation: the best of
 # 0.1, 0.3, 1 and 3 at predicting one half of a calibration's long pulses from the other, over
 # the 14 plants tried (3 tells a noisy vent better, 0.3 a sharp knee).
 SMOOTH = 1.0
-MIN_SAMPLES = 10
+MIN_SAMPLES = 10  # long pulses in each half of the check, at the least (S has 70 slopes)
 # S holds where, fitted to every other long pulse, it tells 90 % of the rest where they settled
 # within this: the lines' own landing error on long pulses (p90 0.04-0.15 kPa on 9 plants).
 # Timing them within 5 % let paper-0.6's charges in, 1.3 kPa off (a 1 ms error is 0.3 kPa there).

@@ -162,10 +162,10 @@ def forward_grid(samples, valve, p_axis=P_AXIS, pot=None):
             est = vented * np.maximum(rows - floor, 0.0)
         # A long pulse's samples carry along the time potential (host/potential.py), down to
         # VENT_END_PA: a deflation that ended nearer the floor left the trajectory it fitted.
-        along = (p - d >= potential.VENT_END_PA) if floor is not None else np.ones(len(p), bool)
-        if pot is not None and t >= potential.LONG_US and along.any():
-            moved = pot.change(rows, extend(rows, p[along], pot.duration(p[along], d[along], valve)), valve)
-            est = np.where((floor is None) | (rows - moved >= potential.VENT_END_PA), moved, est)
+        kept = potential.on_path(p, d, valve)
+        if pot is not None and t >= potential.LONG_US and kept.any():
+            moved = pot.change(rows, extend(rows, p[kept], pot.duration(p[kept], d[kept], valve)), valve)
+            est = np.where(potential.on_path(rows, moved, valve), moved, est)
         told[:, k] = near <= NEAR_PA
         if len(p) > 1:
             hi = np.clip(np.searchsorted(p, rows), 1, len(p) - 1)
@@ -266,14 +266,14 @@ def invert_valve(samples, valve, t_max_us, p_axis=P_AXIS, e_axis=E_AXIS):
         # the longest: what grows with the on-time is the S-time of a change, not the change.
         # Down to VENT_END_PA only: nearer the vent floor a deflation leaves the trajectory.
         p_row = rows_pa(p_axis)[g]
-        on_path = np.ones(len(d), bool) if valve == CHARGE else p_row - d >= potential.VENT_END_PA
-        if pot is not None and on_path.sum() >= 2:
-            x = pot.duration(p_row, d[on_path], valve) + np.arange(on_path.sum()) * 1e-6
+        kept = potential.on_path(p_row, d, valve)
+        if pot is not None and kept.sum() >= 2:
+            x = pot.duration(p_row, d[kept], valve) + np.arange(kept.sum()) * 1e-6
             xe = pot.duration(p_row, np.maximum(errors, dead[g]), valve)
-            tt = t[on_path]
-            along = np.where(xe <= x[-1], pchip(np.maximum(xe, x[0]), x, tt), tt[-1] + (xe - x[-1]))
-            reach = (valve == CHARGE) | (p_row - errors >= potential.VENT_END_PA)
-            cells[g] = np.maximum.accumulate(np.where(reach, np.minimum(along, t_max_us), cells[g]))
+            tt = t[kept]
+            timed = np.where(xe <= x[-1], pchip(np.maximum(xe, x[0]), x, tt), tt[-1] + (xe - x[-1]))
+            reach = potential.on_path(p_row, errors, valve)
+            cells[g] = np.maximum.accumulate(np.where(reach, np.minimum(timed, t_max_us), cells[g]))
         # A row whose change stopped growing over the last doubling of the on-time (vented to
         # the floor) answers any larger error with the shortest on-time that gets there, not
         # the valve maximum: the lookup interpolates between rows, and a neighbour's 5 s vent

@@ -58,13 +58,20 @@ class Potential:
         return np.abs(p1 - p0_pa)
 
 
+def on_path(p0_pa, dp_pa, valve):
+    """Where a settled change of |dp_pa| from p0_pa stays on the trajectory: any charge, and a
+    deflation that ends at VENT_END_PA or above."""
+    p0_pa, dp_pa = np.broadcast_arrays(np.asarray(p0_pa, float), np.asarray(dp_pa, float))
+    return np.ones(p0_pa.shape, bool) if valve == CHARGE else p0_pa - dp_pa >= VENT_END_PA
+
+
 def fit(samples, valve):
     """The Potential of a valve from the long pulses of a calibration, or None where there are
     too few of them or S does not describe them: fitted to every other pulse, S must tell 90 %
     of the rest where they settled within FIT_P90_PA, and the same the other way round (in
     sample it would fit the noise of a valve that no one trajectory describes)."""
     own = [s for s in samples if s.valve == valve and not s.status and s.on_us >= LONG_US
-           and abs(s.dp_pa) >= MIN_DP_PA and (valve == CHARGE or s.p_after_pa >= VENT_END_PA)]
+           and abs(s.dp_pa) >= MIN_DP_PA and on_path(s.p_before_pa, abs(s.dp_pa), valve)]
     if len(own) < 2 * MIN_SAMPLES:
         return None
     p0 = np.array([s.p_before_pa for s in own], float)

@@ -18,7 +18,10 @@ import numpy as np
 from shared.valves import CHARGE
 
 NODE_PA = 1000  # S is piecewise linear between nodes this far apart
-TOP_PA = 70000  # past the table's range: a charge from its top settles above it
+# Past the table's range: a charge from its top settles above it.  A pulse that settled higher
+# ran towards the supply, where the pressure stalls; S cannot tell its time, and fitted it bent
+# S far below (zoo:21's charges: 90 % within 0.84 kPa with such pulses, 0.11 without).
+TOP_PA = 70000
 LONG_US = 50000  # pulses this long are mostly the valve held open (its delays: the fit's constant)
 MIN_DP_PA = 1000  # a change this large moves the pressure along S (smaller ones: the sensor's noise)
 VENT_END_PA = 2000  # a deflation that ends below this has run into the vent floor, not along S
@@ -71,7 +74,8 @@ def fit(samples, valve):
     of the rest where they settled within FIT_P90_PA, and the same the other way round (in
     sample it would fit the noise of a valve that no one trajectory describes)."""
     own = [s for s in samples if s.valve == valve and not s.status and s.on_us >= LONG_US
-           and abs(s.dp_pa) >= MIN_DP_PA and on_path(s.p_before_pa, abs(s.dp_pa), valve)]
+           and abs(s.dp_pa) >= MIN_DP_PA and on_path(s.p_before_pa, abs(s.dp_pa), valve)
+           and max(s.p_before_pa, s.p_after_pa) < TOP_PA]
     if len(own) < 2 * MIN_SAMPLES:
         return None
     p0 = np.array([s.p_before_pa for s in own], float)

@@ -34,16 +34,16 @@ def vent_time(p0, p1):
 
 
 class TrajectoryRig:
-    """A rig whose charge fills towards 100 kPa (an exponential) and whose vent follows S."""
+    """A rig whose charge fills towards its supply (an exponential) and whose vent follows S."""
 
-    def __init__(self):
-        self.p = 0.0
+    def __init__(self, supply_pa=100000.0, fill_us=1500000.0):
+        self.p, self.supply_pa, self.fill_us = 0.0, supply_pa, fill_us
 
     def experiment(self, valve, on_us, target_pa=None):
         if target_pa is not None:
             self.p = float(target_pa)
         if valve == CHARGE:
-            end = self.p + (100000.0 - self.p) * (1.0 - np.exp(-max(0, on_us - DELAY_US) / 1500000.0))
+            end = self.p + (self.supply_pa - self.p) * (1.0 - np.exp(-max(0, on_us - DELAY_US) / self.fill_us))
         else:
             end = vent_end(self.p, on_us)
         s = sample(valve, on_us, self.p, end - self.p)
@@ -52,8 +52,8 @@ class TrajectoryRig:
         return s
 
 
-def calibrate():
-    plan, rig, samples = FastPlan(900000), TrajectoryRig(), []
+def calibrate(rig=None):
+    plan, rig, samples = FastPlan(900000), rig or TrajectoryRig(), []
     while (req := plan.next_request(samples)) is not None:
         samples.append(rig.experiment(req.valve, req.on_us, req.target_pa))
     return samples
@@ -68,6 +68,25 @@ def test_the_potential_fitted_to_long_vents_gives_the_time_between_any_two_press
         fitted = pot.duration(p0, p0 - p1, DISCHARGE) - pot.duration(50000, 45000, DISCHARGE)
         true = vent_time(p0, p1) - vent_time(50000, 5000)
         assert abs(fitted - true) < 0.015 * vent_time(p0, p1), (p0, p1, fitted, true)
+
+
+def test_a_charge_that_ran_into_the_supply_does_not_bend_the_potential():
+    # A quick fill (300 ms towards a 100 kPa supply): the plan's longest charge from empty
+    # settles near the supply, past TOP_PA, where S cannot tell its time (its end would count
+    # as TOP_PA, 0.5 s early).  All others lie on the fill's trajectory, S = -fill ln(supply - p),
+    # and S must tell them.
+    samples = calibrate(TrajectoryRig(supply_pa=100000.0, fill_us=300000.0))
+    assert any(s.p_after_pa >= potential.TOP_PA for s in samples if s.valve == CHARGE)
+    pot = potential.fit(samples, CHARGE)
+    assert pot is not None
+
+    def fill_time(p0, p1):
+        return 300000.0 * np.log((100000.0 - p0) / (100000.0 - p1))
+
+    for p0, p1 in ((5000, 50000), (20000, 45000), (30000, 55000)):
+        fitted = pot.duration(p0, p1 - p0, CHARGE) - pot.duration(5000, 10000, CHARGE)
+        true = fill_time(p0, p1) - fill_time(5000, 15000)
+        assert abs(fitted - true) < 0.005 * fill_time(p0, p1), (p0, p1, fitted, true)
 
 
 def test_no_potential_where_no_one_trajectory_tells_the_on_times():

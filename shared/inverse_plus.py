@@ -292,6 +292,7 @@ class InversePlus(Windowed):
         self.blocks = 0  # blocks since the last pulse closed, and two of their means
         self.early0 = 0
         self.early1 = 0
+        self.early_end = -1  # the last extrapolated end (-1: none yet)
         self.settled_pa = 0  # where the last pulse's relaxation ends (measured or extrapolated)
         self.settled_ok = False  # ... known, and no pulse since
         self.cap_pa = self.ceiling_pa  # RESIDUAL closes a charge once the reading runs on past this ...
@@ -399,7 +400,17 @@ class InversePlus(Windowed):
             end = x2
         elif (d1 > 0) == (d2 > 0) and 10 * (d2 if d2 > 0 else -d2) < 9 * (d1 if d1 > 0 else -d1):
             end = x2 + d2 * d2 // (d1 - d2)
+            # An estimate is taken once the next agrees with it within the table's resolution:
+            # a relaxation that is no one exponential moves it on, and a look fired on it lands
+            # off (held out, zoo:29 after a 25 kPa vent: 0.3 kPa where 0.19 was due, then a top-up
+            # back).  Not on a wall whose pulses are cut: there a top-up from the reading
+            # (_short) corrects a wrong look sooner than the next estimate comes.
+            last, self.early_end = self.early_end, end
+            gap = end - last if end > last else last - end
+            if not self.cuts and (last < 0 or gap > self.lut.resolution_pa(end, 1 if d2 > 0 else -1)):
+                return
         else:
+            self.early_end = -1
             return
         self.settled_pa = end
         self.settled_ok = True
@@ -516,6 +527,7 @@ class InversePlus(Windowed):
         self.calm = False
         self.quiet_run = 0
         self.blocks = 0
+        self.early_end = -1
         self.residual_due = True
 
     def _track(self, now_us, p_pa, ref_pa):

@@ -403,11 +403,14 @@ def held_out_section():
             f"--signals {HELD_SIGNALS} --first-signal {HELD_FIRST_SIGNAL} --no-paper-signals --noise-seeds "
             f"{NOISE_SEEDS}`. Plants: {plants[0]} .. {plants[-1]}, each on {NOISE_SEEDS} noise seeds as above; "
             f"references: {', '.join(sigs)}. "
-            "The controllers were changed and judged on the zoo above, except one rule found on a pair here "
-            "(inverse-plus fires no pulse against a creep's rows: held-out zoo:25 on zoo:creep:4 see-sawed), "
-            "so the creeps here are not held out for that rule, and inverse-plus's close_lag_us (5 ms, chosen on "
-            "the zoo above) was checked here before it landed (docs/controllers.md, \"The lags\"); these check "
-            "that what was measured there carries over.", ""] + zoo.report(results, zoo.CONTROLLERS) + [""]
+            "The controllers were changed and judged on the zoo above, except two rules found on pairs here "
+            "(inverse-plus fires no pulse against a creep's rows: held-out zoo:25 on zoo:creep:4 see-sawed; and "
+            "it takes a relaxation's extrapolated end only once the next estimate agrees, on walls whose pulses "
+            "are not cut: held-out zoo:29 and zoo:20 fired a correction on the first estimate and another back, "
+            "docs/controllers.md, \"Where a relaxation ends\"), so the creeps, and the steps' openings, here are "
+            "not held out for those rules, and inverse-plus's close_lag_us (5 ms, chosen on the zoo above) was "
+            "checked here before it landed (docs/controllers.md, \"The lags\"); these check that what was "
+            "measured there carries over.", ""] + zoo.report(results, zoo.CONTROLLERS) + [""]
 
 
 def plus_section():

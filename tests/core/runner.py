@@ -2,6 +2,7 @@
 #     micropython tests/core/runner.py            (MICROPYPATH=<repo>:.frozen)
 # Prints PASS/FAIL per case and closes with "N passed, M failed".
 
+import gc
 import sys
 
 MODULES = ("test_lut", "test_pulse", "test_controllers", "test_plus", "test_alloc", "test_firmware", "test_timing",
@@ -17,6 +18,7 @@ def run(modules=MODULES):
         for attr in sorted(dir(mod)):
             if not attr.startswith("test_"):
                 continue
+            gc.collect()  # each case starts on a heap the cases before left whole (a port's is small)
             try:
                 getattr(mod, attr)()
                 passed += 1

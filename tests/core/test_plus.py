@@ -13,7 +13,7 @@ from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
 from shared.valves import CHARGE, CLOSED, DISCHARGE
 from shared.window import shut
-from tests.core.fixtures import DE, E0, NE, SETTLE_MS, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
+from tests.core.fixtures import DE, DP, E0, NE, NP, P0, SETTLE_MS, UNIT_US, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
 from shared.blob import build
 
 TICK = 1000
@@ -109,7 +109,8 @@ def test_residual_learns_a_settle_time_shorter_than_the_calibrations():
     assert 28000 + 8000 - plant.p < 2 * lut.resolution_pa(plant.p, 1)
 
 
-def test_a_relaxation_is_extrapolated_to_its_end_after_a_second():
+def test_a_relaxation_is_extrapolated_to_its_end_once_two_estimates_agree():
+    # One exponential: the estimates 1.0 and 1.2 s after the close agree, and the second is taken.
     ctl = plus(RESIDUAL)
     plant = RelaxingPlant(20000)
     run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 100)
@@ -118,9 +119,47 @@ def test_a_relaxation_is_extrapolated_to_its_end_after_a_second():
     while not ctl.settled_ok and k < 2000:
         run(ctl, plant, lambda k: 26000, 1, 1000 * (100 + k))
         k += 1
-    assert 900 <= k <= 1000  # 1 s after the pulse closed, its relaxation still well under way ...
-    assert abs(plant.p - plant.settled()) > 300, (plant.p, plant.settled())
+    assert 1100 <= k <= 1200  # 1.2 s after the pulse closed, its relaxation still well under way ...
+    assert abs(plant.p - plant.settled()) > 200, (plant.p, plant.settled())
     assert abs(ctl.settled_pa - plant.settled()) < 100, (ctl.settled_pa, plant.settled())  # ... and its end known
+
+
+class TwoWallPlant(RelaxingPlant):
+    # A wall that relaxes in two parts, fast (tau_ms) and slow (slow_ms): a sixth of a pulse's
+    # change each, where one exponential fitted to a second of it tells the end too high.
+    def __init__(self, p_pa, tau_ms=200, slow_ms=2000):
+        RelaxingPlant.__init__(self, p_pa, 100, tau_ms)
+        self.slow_ms = slow_ms
+        self.slow = 0
+
+    def step(self, out):
+        if out == CHARGE or out == DISCHARGE:
+            d = self.rate * 3 // 2 if out == CHARGE else -(self.rate * 3 // 2)
+            self.end += d - d // 3
+            self.excess += (d // 6) * 1000
+            self.slow += (d // 6) * 1000
+        self.excess -= self.excess // self.tau_ms
+        self.slow -= self.slow // self.slow_ms
+        self.p = self.end + (self.excess + self.slow) // 1000
+
+
+def test_an_estimate_the_next_does_not_confirm_is_not_taken():
+    # Two walls: the estimate at 1.0 s is 0.67 kPa above the end, the one at 1.2 s 0.44: they
+    # differ by more than the table's resolution (0.1 kPa here), and neither is the end.
+    cells = synthetic_cells(NP, NE, 3)
+    blob = build([(CHARGE, P0, DP, E0, DE, 5000, cells, [100] * NP),
+                  (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 1), [100] * NP)], UNIT_US, SETTLE_MS, "")
+    ctl = plus(RESIDUAL, blob)
+    plant = TwoWallPlant(20000)
+    run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 100)
+    firsts = []
+    for k in range(1300):
+        run(ctl, plant, lambda k: 26000, 1, 1000 * (100 + k))
+        if ctl.early_end > 0 and (not firsts or firsts[-1] != ctl.early_end):
+            firsts.append(ctl.early_end)
+    assert len(firsts) == 2 and abs(firsts[0] - firsts[1]) > 100
+    assert firsts[0] - plant.settled() > 600 and not ctl.settled_ok  # neither taken
+    assert ctl.pulses == 1
 
 
 def test_adaptation_learns_from_pulses_that_never_settle_before_the_next_step():
@@ -133,7 +172,7 @@ def test_adaptation_learns_from_pulses_that_never_settle_before_the_next_step():
 
 
 def test_a_pulse_fired_while_the_last_one_relaxes_counts_its_change_from_that_relaxations_end():
-    # The next step comes 1.2 s after a pulse, its relaxation known but still under way: the
+    # The next step comes 1.4 s after a pulse, its relaxation known but still under way: the
     # pressure will end where that relaxation ends plus what the new pulse adds, so the change
     # the table learns counts from there, not from the reading (still 0.9 kPa higher here).
     ctl = plus(ADAPT)
@@ -146,11 +185,11 @@ def test_a_pulse_fired_while_the_last_one_relaxes_counts_its_change_from_that_re
         return observe(valve, p0_pa, on_units, dp_pa)
 
     ctl.adapter.observe = spy
-    run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 1200)
+    run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 1400)
     assert ctl.settled_ok and abs(ctl.settled_pa - plant.settled()) < 100
     end = plant.settled()
-    assert plant.p - end > 800
-    run(ctl, plant, lambda k: 32000, 3000, 1200 * TICK)
+    assert plant.p - end > 700
+    run(ctl, plant, lambda k: 32000, 3000, 1400 * TICK)
     p0, dp, final = seen[0]  # the second pulse's (the first fired from an unsteady rest)
     assert abs(p0 - end) < 100, (p0, end)
     assert abs(dp - (final - end)) < 150, (dp, final - end)

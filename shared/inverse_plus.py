@@ -151,6 +151,7 @@ _QUIET_BLOCKS = const(4)  # mean "settled" (a turning point of the relaxation is
 _EARLY_AT = const(12)  # extrapolate from block means _EARLY_GAP blocks (0.2 s) apart, the first
 _EARLY_GAP = const(4)  # ending 0.6 s after the pulse: estimates from 1.0 s on
 _FLAT_PA = const(20)  # a relaxation moving less than this per gap is over
+_NO_END = const(-(1 << 28))  # no extrapolated end yet (an end may be a little below 0 Pa)
 _BACK_BLOCKS = const(2)  # the give-back span: what a pulse gives back in its first blocks after the close (0.1 s)
 _BIG_PA = const(30000)  # ... and one moving more is no relaxation (and d2 * d2 stays < 2**30)
 _RATE_US = const(3000)  # the pressure's rate, for TRACK, over this much time
@@ -292,7 +293,7 @@ class InversePlus(Windowed):
         self.blocks = 0  # blocks since the last pulse closed, and two of their means
         self.early0 = 0
         self.early1 = 0
-        self.early_end = -1  # the last extrapolated end (-1: none yet)
+        self.early_end = _NO_END  # the last extrapolated end
         self.settled_pa = 0  # where the last pulse's relaxation ends (measured or extrapolated)
         self.settled_ok = False  # ... known, and no pulse since
         self.cap_pa = self.ceiling_pa  # RESIDUAL closes a charge once the reading runs on past this ...
@@ -407,10 +408,10 @@ class InversePlus(Windowed):
             # (_short) corrects a wrong look sooner than the next estimate comes.
             last, self.early_end = self.early_end, end
             gap = end - last if end > last else last - end
-            if not self.cuts and (last < 0 or gap > self.lut.resolution_pa(end, 1 if d2 > 0 else -1)):
+            if not self.cuts and (last == _NO_END or gap > self.lut.resolution_pa(end, 1 if d2 > 0 else -1)):
                 return
         else:
-            self.early_end = -1
+            self.early_end = _NO_END
             return
         self.settled_pa = end
         self.settled_ok = True
@@ -527,7 +528,7 @@ class InversePlus(Windowed):
         self.calm = False
         self.quiet_run = 0
         self.blocks = 0
-        self.early_end = -1
+        self.early_end = _NO_END
         self.residual_due = True
 
     def _track(self, now_us, p_pa, ref_pa):

@@ -26,9 +26,11 @@ def synthetic_dz(np_, base):
     return [base + 60 * i for i in range(np_)]
 
 
-def synthetic_blob(settle_ms=SETTLE_MS, meta="plant=synthetic\norifice_mm=0.9\nsupply_kpa=100.0"):
-    infl = (CHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 3), synthetic_dz(NP, 600))
-    defl = (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 1), synthetic_dz(NP, 400))
+def synthetic_blob(settle_ms=SETTLE_MS, meta="plant=synthetic\norifice_mm=0.9\nsupply_kpa=100.0", zone_pa=None):
+    # zone_pa: one dead zone for every row of both tables (else a growing one per table)
+    zin, zout = ([zone_pa] * NP,) * 2 if zone_pa else (synthetic_dz(NP, 600), synthetic_dz(NP, 400))
+    infl = (CHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 3), zin)
+    defl = (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 1), zout)
     return build([infl, defl], UNIT_US, settle_ms, meta)
 
 

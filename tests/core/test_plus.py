@@ -13,7 +13,7 @@ from shared.safety import OVER
 from shared.supply import SCALE_ONE, isqrt, scale
 from shared.valves import CHARGE, CLOSED, DISCHARGE
 from shared.window import shut
-from tests.core.fixtures import DE, DP, E0, NE, NP, P0, SETTLE_MS, UNIT_US, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
+from tests.core.fixtures import DE, E0, NE, SETTLE_MS, Lcg, locked, synthetic_blob, synthetic_cells, synthetic_dz
 from shared.blob import build
 
 TICK = 1000
@@ -146,10 +146,7 @@ class TwoWallPlant(RelaxingPlant):
 def test_an_estimate_the_next_does_not_confirm_is_not_taken():
     # Two walls: the estimate at 1.0 s is 0.67 kPa above the end, the one at 1.2 s 0.44: they
     # differ by more than the table's resolution (0.1 kPa here), and neither is the end.
-    cells = synthetic_cells(NP, NE, 3)
-    blob = build([(CHARGE, P0, DP, E0, DE, 5000, cells, [100] * NP),
-                  (DISCHARGE, P0, DP, E0, DE, 5000, synthetic_cells(NP, NE, 1), [100] * NP)], UNIT_US, SETTLE_MS, "")
-    ctl = plus(RESIDUAL, blob)
+    ctl = plus(RESIDUAL, synthetic_blob(zone_pa=100))
     plant = TwoWallPlant(20000)
     run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 100)
     firsts = []

@@ -334,7 +334,7 @@ def main(argv=None):
     if bad or min(a.plants, a.signals, a.first_plant, a.first_signal) < 0 or a.noise_seeds < 1:
         die(f"--controllers {bad[0]!r}: unknown" if bad else
             "--plants, --signals, --first-plant and --first-signal must be >= 0, --noise-seeds >= 1")
-    log = (lambda m: None) if a.json else (lambda m: print(m, file=sys.stderr, flush=True))
+    log = lambda m: print(m, file=sys.stderr, flush=True)  # stdout is the report (or the JSON) alone
     try:
         builtin = [b.strip() for b in a.builtin.split(",") if b.strip()]
         for b in builtin:

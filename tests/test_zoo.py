@@ -92,6 +92,8 @@ def test_zoo_command_scores_a_small_zoo(tmp_path):
     assert out["summary"]["inverse"]["rmse/oracle"]["n"] == 3  # large-step, small-step, zoo:steps:1
     assert out["summary"]["inverse"]["rmse/inverse"]["median"] == 1.0
     assert png.stat().st_size > 10000
+    n = len(out["runs"])
+    assert "[calibrate 1/1] zoo:0" in r.stderr and f"[run {n}/{n}]" in r.stderr  # progress beside the JSON
 
 
 def test_held_out_members_and_references():

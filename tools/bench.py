@@ -30,6 +30,8 @@ REPEATS = 5
 ZOO_PLANTS, ZOO_SIGNALS = 20, 2  # the zoo's seeds: members zoo:0 .. zoo:19, references seeds 1 and 2
 # Held out: members and reference seeds that no controller change was judged on (issue #22).
 HELD_PLANTS, HELD_FIRST_PLANT, HELD_SIGNALS, HELD_FIRST_SIGNAL = 10, 20, 2, 3
+# A second such set, first run on 2026-12-25: the first had been looked into pair by pair.
+HELD2_PLANTS, HELD2_FIRST_PLANT, HELD2_SIGNALS, HELD2_FIRST_SIGNAL = 10, 40, 2, 5
 NOISE_SEEDS = 3  # both zoos: every plant on its own sensor-noise seed and two more, a pair judged by medians
 
 
@@ -390,27 +392,43 @@ def zoo_section():
             f"References: {', '.join(sigs)}. Plot: results/zoo.png.", ""] + body + [""]
 
 
-def held_out_section():
-    """The same score on zoo members and reference seeds that no controller change was judged on."""
+def _held_out(title, n, first, signals, first_signal, note):
     from sim import zoo
 
-    plants = zoo.plant_list(HELD_PLANTS, (), HELD_FIRST_PLANT)
-    sigs = zoo.signal_list(HELD_SIGNALS, HELD_FIRST_SIGNAL, paper=False)
+    plants = zoo.plant_list(n, (), first)
+    sigs = zoo.signal_list(signals, first_signal, paper=False)
     results = zoo.run_all(plants, sigs, zoo.CONTROLLERS, progress=lambda m: print(m, flush=True),
                           noise_seeds=NOISE_SEEDS)
-    return ["## Held out: zoo members and references nobody tuned on (python -m sim.zoo)", "",
-            f"Command: `python -m sim.zoo --plants {HELD_PLANTS} --first-plant {HELD_FIRST_PLANT} --builtin '' "
-            f"--signals {HELD_SIGNALS} --first-signal {HELD_FIRST_SIGNAL} --no-paper-signals --noise-seeds "
-            f"{NOISE_SEEDS}`. Plants: {plants[0]} .. {plants[-1]}, each on {NOISE_SEEDS} noise seeds as above; "
-            f"references: {', '.join(sigs)}. "
-            "The controllers were changed and judged on the zoo above, except two rules found on pairs here "
-            "(inverse-plus fires no pulse against a creep's rows: held-out zoo:25 on zoo:creep:4 see-sawed; and "
-            "it takes a relaxation's extrapolated end only once the next estimate agrees, on walls whose pulses "
-            "are not cut: held-out zoo:29 and zoo:20 fired a correction on the first estimate and another back, "
-            "docs/controllers.md, \"Where a relaxation ends\"), so the creeps, and the steps' openings, here are "
-            "not held out for those rules, and inverse-plus's close_lag_us (5 ms, chosen on the zoo above) was "
-            "checked here before it landed (docs/controllers.md, \"The lags\"); these check that what was "
-            "measured there carries over.", ""] + zoo.report(results, zoo.CONTROLLERS) + [""]
+    return [title, "",
+            f"Command: `python -m sim.zoo --plants {n} --first-plant {first} --builtin '' --signals {signals} "
+            f"--first-signal {first_signal} --no-paper-signals --noise-seeds {NOISE_SEEDS}`. Plants: {plants[0]} .. "
+            f"{plants[-1]}, each on {NOISE_SEEDS} noise seeds as above; references: {', '.join(sigs)}. " + note, ""
+            ] + zoo.report(results, zoo.CONTROLLERS) + [""]
+
+
+def held_out_section():
+    """The same score on zoo members and reference seeds that no controller change was judged on."""
+    return _held_out(
+        "## Held out: zoo members and references nobody tuned on (python -m sim.zoo)",
+        HELD_PLANTS, HELD_FIRST_PLANT, HELD_SIGNALS, HELD_FIRST_SIGNAL,
+        "The controllers were changed and judged on the zoo above, except two rules found on pairs here "
+        "(inverse-plus fires no pulse against a creep's rows: held-out zoo:25 on zoo:creep:4 see-sawed; and "
+        "it takes a relaxation's extrapolated end only once the next estimate agrees, on walls whose pulses "
+        "are not cut: held-out zoo:29 and zoo:20 fired a correction on the first estimate and another back, "
+        "docs/controllers.md, \"Where a relaxation ends\"), so the creeps, and the steps' openings, here are "
+        "not held out for those rules, and inverse-plus's close_lag_us (5 ms, chosen on the zoo above) was "
+        "checked here before it landed (docs/controllers.md, \"The lags\"); these check that what was "
+        "measured there carries over. The second set below is held out for all of them.")
+
+
+def held_out_2_section():
+    """A second held-out set, for the rules that the first one's pairs prompted."""
+    return _held_out(
+        "## Held out, a second set (python -m sim.zoo)",
+        HELD2_PLANTS, HELD2_FIRST_PLANT, HELD2_SIGNALS, HELD2_FIRST_SIGNAL,
+        "First run on 2026-12-25, after every rule above had landed: no controller change was found or "
+        "judged on these pairs before that run. Changes since are judged on the zoo, and checked on both "
+        "held-out sets (the git log says which).")
 
 
 def plus_section():
@@ -426,7 +444,8 @@ def plus_section():
 SECTIONS = {"board-cost": board_cost_section, "firmware": firmware_section, "vboard": vboard_section,
             "core": core_section, "closed-loop": closed_loop_section, "plans": plans_section,
             "zoo-plans": zoo_plans_section,
-            "zoo": zoo_section, "held-out": held_out_section, "plus": plus_section}
+            "zoo": zoo_section, "held-out": held_out_section, "held-out-2": held_out_2_section,
+            "plus": plus_section}
 
 
 def replace_section(text, section):
@@ -488,6 +507,7 @@ def main():
         lines += zoo_plans_section()
         lines += zoo_section()
         lines += held_out_section()
+        lines += held_out_2_section()
     lines += plus_section()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")

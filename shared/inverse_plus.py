@@ -7,7 +7,8 @@
 #             pressure took to stop moving), not the calibration's fixed wait, or only until
 #             the relaxation's end can be extrapolated (1 s), then correct once more if the
 #             error exceeds the table's resolution at that pressure, aiming from where the
-#             last pulse's relaxation ends, not from the reading still on its way.  A step
+#             last pulse's relaxation ends, not from the reading still on its way; a step
+#             once that end is known aims from it too (not on a wall whose pulses are cut).  A step
 #             smaller than twice the resolution that comes before that end is known waits for
 #             this look, unless it comes within a settle time of the last such step (a row of
 #             a staircase).  A charge whose pressure, run on until the valve has closed, would
@@ -958,7 +959,10 @@ class InversePlus(Windowed):
         # The old pulse no longer fits the new reference: let it relax (the paper's controller
         # restarts its fixed wait here; RESIDUAL keeps watching the relaxation under way).
         relaxing = self.phase == _RELAX and not self.opts & RESIDUAL
-        base = self._base(p_pa) if self.phase == _REST else p_pa  # a relaxation's end aims no step
+        # A step starts where the last relaxation is known to end, as the look does (the air
+        # still to relax is no air in); on a wall whose pulses are cut that end is one estimate
+        # no second confirmed, and there it starts from the reading.
+        base = self._base(p_pa) if self.phase == _REST or not self.cuts else p_pa
         if self.is_row and not was and self.opts & AIM and self.phase == _RELAX:
             if self.waited < self.close_lag_ms * 1000:  # the last close's armature holds
                 self._held_row(now_us, p_pa, ref_pa)

@@ -192,6 +192,21 @@ def test_a_pulse_fired_while_the_last_one_relaxes_counts_its_change_from_that_re
     assert abs(dp - (final - end)) < 150, (dp, final - end)
 
 
+def test_a_step_while_the_last_pulse_relaxes_is_aimed_from_that_relaxations_end():
+    # 1.4 s after a charge its end is known, the reading still 0.75 kPa above it.  The next
+    # step's pulse starts from that end: timed from the reading it came out 0.36 kPa short (the
+    # air still to relax counted as air in), from the end 0.24 kPa over, the table's own error
+    # here (this plant's changes are not quite the synthetic table's).
+    ctl = plus(RESIDUAL)
+    plant = RelaxingPlant(20000, 90, 1000)
+    run(ctl, plant, lambda k: 20000 if k < 10 else 26000, 1400)
+    end = plant.settled()
+    assert ctl.settled_ok and abs(ctl.settled_pa - end) < 100 and plant.p - end > 700
+    run(ctl, plant, lambda k: 32000, 300, 1400 * TICK)
+    assert ctl.pulses == 2 and abs(ctl.start_pa - end) < 100, (ctl.start_pa, end)
+    assert abs(plant.settled() - 32000) < 300, plant.settled()
+
+
 def test_a_small_step_while_the_last_pulse_relaxes_waits_for_its_end():
     # 0.6 s after a charge the reading is still far above where it will settle; the reference
     # then moves up 0.5 kPa.  Aimed from the reading, that step discharged, and the see-saw

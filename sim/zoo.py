@@ -211,12 +211,23 @@ def goals(results, c="inverse-plus"):
     for p, s in pairs:
         me, inv, hyst = get(p, s, c), get(p, s, "inverse"), get(p, s, "hysteresis")
         if me and inv and hyst:
-            best.append((me["rmse_kpa"] <= min(inv["rmse_kpa"], hyst["rmse_kpa"]) * 1.0001, p, s))
-            over_inv.append((me["rmse_kpa"] / inv["rmse_kpa"], p, s))
+            m, i, h = me["rmse_kpa"], inv["rmse_kpa"], hyst["rmse_kpa"]
+            best.append((m <= min(i, h) * 1.0001, p, s, m / i))
+            over_inv.append((m / i, p, s))
     if best:
-        share = sum(b for b, _, _ in best) / len(best)
+        share = sum(b[0] for b in best) / len(best)
         rows.append((f"{c} RMSE <= min(inverse, hysteresis) on >= 90 % of pairs", f"{100 * share:.0f} %",
-                     share >= 0.9, [f"{p} {s}" for b, p, s in best if not b]))
+                     share >= 0.9, [f"{p} {s}" for b, p, s, _ in best if not b]))
+        # What the pairs it loses have in common: at or below inverse, so hysteresis alone is lower
+        # (its sag below a hold starts a release nearer: docs/controllers.md), or a hair above
+        # inverse (steps at the one-pulse limit, creeps within a table's resolution).
+        lost = sorted((r, p, s) for b, p, s, r in best if not b)
+        hyst_only = sum(1 for r, _, _ in lost if r <= 1.0001)
+        hair = sum(1 for r, _, _ in lost if 1.0001 < r <= 1.01)
+        rows.append((f"where {c} is above min(inverse, hysteresis): at or below inverse (hysteresis lower) / "
+                     "within 1 % above inverse / further above it",
+                     f"{hyst_only} / {hair} / {len(lost) - hyst_only - hair}", None,
+                     [f"{p} {s} {r:.2f}x" for r, p, s in reversed(lost) if r > 1.01]))
         worst = max(over_inv)
         rows.append((f"{c} RMSE never above 1.1x inverse's", f"worst {worst[0]:.2f} ({worst[1]} {worst[2]})",
                      worst[0] <= 1.1, [f"{p} {s}" for r, p, s in over_inv if r > 1.1]))

@@ -169,6 +169,20 @@ def test_the_zoo_report_says_which_chirps_no_controller_reaches_within_the_openi
     assert "| 0 of 2 | - |" in text
 
 
+def test_the_zoo_report_sorts_the_pairs_inverse_plus_loses():
+    # Below inverse with hysteresis lower (its sag's head start), a hair above inverse (both at the
+    # one-pulse limit), and further above it, named with the ratio.
+    res = {}
+    for p, plus, inv, hyst in (("zoo:0", 9.8, 9.9, 9.6), ("zoo:1", 4.002, 4.0, 5.0), ("zoo:2", 0.55, 0.5, 1.6),
+                               ("zoo:3", 1.0, 1.1, 1.2)):
+        for c, r in (("inverse-plus", plus), ("inverse", inv), ("hysteresis", hyst)):
+            res[(p, "large-step", c)] = {"rmse_kpa": r, "ss_rmse_kpa": 0.1, "switches": 10}
+    rows = {g[0]: g[1:] for g in zoo.goals(res)}
+    assert rows["inverse-plus RMSE <= min(inverse, hysteresis) on >= 90 % of pairs"][0] == "25 %"
+    assert rows["where inverse-plus is above min(inverse, hysteresis): at or below inverse (hysteresis lower) / "
+                "within 1 % above inverse / further above it"] == ("1 / 1 / 1", None, ["zoo:2 large-step 1.10x"])
+
+
 def test_the_zoo_report_names_the_small_steps_where_the_oracle_lands_below_a_tables_smallest_move():
     # The oracle knows a deterministic plant and lands within pascals; the report lists the plants
     # where the goal fails with the oracle's figure, and judges the rest apart.

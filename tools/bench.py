@@ -134,16 +134,20 @@ def closed_loop_section():
     from sim.evaluate import calibrated_lut, evaluate
 
     calibrated_lut(0.9, None, None)
+    plant = plant_speed("paper-0.9")  # the same run's baseline: these machines are shared, and vary
     lines = ["## Closed loop (sim.evaluate), 0.9 mm, 1 ms plant tick", "",
-             "| controller | signal | simulated s per wall s | goal |", "|---|---|---|---|"]
+             f"The plant alone ran at {plant:.0f}x real time in the same run (paper-0.9, as above); the last column "
+             "is the loop's speed over that, which the machine's load moves less.", "",
+             "| controller | signal | simulated s per wall s | goal | of the plant alone's |", "|---|---|---|---|---|"]
     for c in ("hysteresis", "inverse", "inverse-plus", "pid-pwm"):
         times = []
         for _ in range(3):
             t = time.perf_counter()
             evaluate(c, "dynamic", 0.9)
             times.append(time.perf_counter() - t)
-        lines.append(f"| {c} | dynamic (100 s) | {100.0 / statistics.median(times):.0f}x | "
-                     f"{'>= 50x' if c == 'inverse' else ''} |")
+        speed = 100.0 / statistics.median(times)
+        lines.append(f"| {c} | dynamic (100 s) | {speed:.0f}x | {'>= 50x' if c == 'inverse' else ''} | "
+                     f"{speed / plant:.2f} |")
         print(lines[-1], flush=True)
     return lines + [""]
 

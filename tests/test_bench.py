@@ -29,5 +29,5 @@ def test_only_refuses_a_missing_file_before_measuring(tmp_path):
     r = subprocess.run([sys.executable, "tools/bench.py", "--only", "nonesuch"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "invalid choice: 'nonesuch'" in r.stderr
-    assert sorted(SECTIONS) == ["board-cost", "closed-loop", "core", "firmware", "held-out", "held-out-2", "plans", "plus", "vboard",
-                                "zoo", "zoo-plans"]
+    assert sorted(SECTIONS) == ["board-cost", "closed-loop", "core", "firmware", "held-out", "held-out-2",
+                                "held-out-plans", "plans", "plus", "vboard", "zoo", "zoo-plans"]

@@ -303,6 +303,46 @@ def zoo_plans_section(holdout=200):
     return lines
 
 
+def held_out_plans_section(holdout=200):
+    """The fast plan on the held-out sets' plants: held-out accuracy, and its rig time against the
+    paper grid's as estimated from its own sweep (the paper plan itself is run in the section above)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from host import samples
+    from host.plans import PaperPlan
+    from sim import zoo
+
+    plants = zoo.plant_list(HELD_PLANTS, (), HELD_FIRST_PLANT) + zoo.plant_list(HELD2_PLANTS, (), HELD2_FIRST_PLANT)
+
+    def one(p):
+        with tempfile.TemporaryDirectory(prefix="pneu-bench-") as tmp:
+            r = _calibrate_json(["--plant", p, "--plan", "fast", "--holdout", str(holdout), "--seed", "7",
+                                 "--out", str(Path(tmp) / "fast.bin")])
+            meta, got = samples.read(r["raw"])
+            r["estimate_s"] = PaperPlan(max(int(meta["t_max_us"]), max(s.on_us for s in got))).rig_time_estimate_s(got)
+            print(f"[held-out plans] {p}: {r['rig_time_s'] / 60:.1f} min of rig time", flush=True)
+            return r
+
+    with ThreadPoolExecutor(2) as pool:
+        res = dict(zip(plants, pool.map(one, plants)))
+    lines = ["## The fast plan on the held-out plants (host/calibrate.py --sim --plant P)", "",
+             f"As above (`--plan fast --holdout {holdout} --seed 7`), on the plants of both held-out sets; no plan "
+             "change was judged on them. The paper's rig time is estimated from the fast sweep (the section above "
+             "has that estimate at 0.81-1.12x the paper plan run on the zoo's plants).", "",
+             "| plant | settle wait | fast: experiments, rig time | paper, estimated: rig time, ratio | "
+             "held-out median | held-out p95 |", "|---|---|---|---|---|---|"]
+    for p in plants:
+        f, h = res[p], res[p]["holdout"]
+        lines.append(f"| {p} | {f['settle_ms'] / 1000:.2f} s | {f['experiments']}, {f['rig_time_s'] / 60:.1f} min | "
+                     f"{f['estimate_s'] / 60:.1f} min, {f['estimate_s'] / f['rig_time_s']:.1f}x | "
+                     f"{h['median_kpa']:.3f} kPa | {h['p95_kpa']:.3f} kPa |")
+    meds = max((res[p]["holdout"]["median_kpa"], p) for p in plants)
+    p95s = max((res[p]["holdout"]["p95_kpa"], p) for p in plants)
+    ratio = min((res[p]["estimate_s"] / res[p]["rig_time_s"], p) for p in plants)
+    return lines + ["", f"Over the {len(plants)} plants: held-out median worst {meds[0]:.3f} kPa ({meds[1]}), p95 worst "
+                        f"{p95s[0]:.3f} kPa ({p95s[1]}); the estimated rig time ratio least {ratio[0]:.1f}x ({ratio[1]}).", ""]
+
+
 def firmware_section():
     exe = find("micropython")
     if not exe:
@@ -447,7 +487,7 @@ def plus_section():
 # --only: the sections that can be re-run alone, each replacing its own in --out.
 SECTIONS = {"board-cost": board_cost_section, "firmware": firmware_section, "vboard": vboard_section,
             "core": core_section, "closed-loop": closed_loop_section, "plans": plans_section,
-            "zoo-plans": zoo_plans_section,
+            "zoo-plans": zoo_plans_section, "held-out-plans": held_out_plans_section,
             "zoo": zoo_section, "held-out": held_out_section, "held-out-2": held_out_2_section,
             "plus": plus_section}
 
@@ -509,6 +549,7 @@ def main():
     if not args.quick:
         lines += plans_section()
         lines += zoo_plans_section()
+        lines += held_out_plans_section()
         lines += zoo_section()
         lines += held_out_section()
         lines += held_out_2_section()

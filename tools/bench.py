@@ -228,12 +228,19 @@ def plans_section(orifices=(0.35, 0.6, 0.9), holdout=200):
                     "table's median / p95: " + ", ".join(own) + ".", ""]
 
 
+def _paper_estimate_s(meta, got):
+    """The paper grid's rig time as the fast sweep estimates it, up to the nominal maximum or past it
+    where the fast ladder reached further."""
+    from host.plans import PaperPlan
+
+    return PaperPlan(max(int(meta["t_max_us"]), max(s.on_us for s in got))).rig_time_estimate_s(got)
+
+
 def zoo_plans_section(holdout=200):
     """The fast plan on every zoo plant: its held-out accuracy, and its rig time against the paper plan's."""
     from concurrent.futures import ThreadPoolExecutor
 
     from host import samples
-    from host.plans import PaperPlan
     from sim import zoo
 
     plants = zoo.plant_list(ZOO_PLANTS)
@@ -255,7 +262,7 @@ def zoo_plans_section(holdout=200):
             # Where the fast ladder reached past the nominal maximum, the paper's grid over the same
             # on-times: the grid a paper user needs to cover the range on this plant.
             same = cal("paper", "--t-max", f"{reach / 1e6:g}")[0] if reach > t_max else paper
-            fast["estimate_s"] = PaperPlan(max(t_max, reach)).rig_time_estimate_s(got)
+            fast["estimate_s"] = _paper_estimate_s(meta, got)
             return fast, paper, same, t_max, reach
 
     with ThreadPoolExecutor(2) as pool:
@@ -309,7 +316,6 @@ def held_out_plans_section(holdout=200):
     from concurrent.futures import ThreadPoolExecutor
 
     from host import samples
-    from host.plans import PaperPlan
     from sim import zoo
 
     plants = zoo.plant_list(HELD_PLANTS, (), HELD_FIRST_PLANT) + zoo.plant_list(HELD2_PLANTS, (), HELD2_FIRST_PLANT)
@@ -318,8 +324,7 @@ def held_out_plans_section(holdout=200):
         with tempfile.TemporaryDirectory(prefix="pneu-bench-") as tmp:
             r = _calibrate_json(["--plant", p, "--plan", "fast", "--holdout", str(holdout), "--seed", "7",
                                  "--out", str(Path(tmp) / "fast.bin")])
-            meta, got = samples.read(r["raw"])
-            r["estimate_s"] = PaperPlan(max(int(meta["t_max_us"]), max(s.on_us for s in got))).rig_time_estimate_s(got)
+            r["estimate_s"] = _paper_estimate_s(*samples.read(r["raw"]))
             print(f"[held-out plans] {p}: {r['rig_time_s'] / 60:.1f} min of rig time", flush=True)
             return r
 

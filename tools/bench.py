@@ -333,7 +333,7 @@ def held_out_plans_section(holdout=200):
     lines = ["## The fast plan on the held-out plants (host/calibrate.py --sim --plant P)", "",
              f"As above (`--plan fast --holdout {holdout} --seed 7`), on the plants of both held-out sets; no plan "
              "change was judged on them. The paper's rig time is estimated from the fast sweep (the section above "
-             "has that estimate at 0.81-1.12x the paper plan run on the zoo's plants).", "",
+             "compares that estimate with the paper plan run on the zoo's plants).", "",
              "| plant | settle wait | fast: experiments, rig time | paper, estimated: rig time, ratio | "
              "held-out median | held-out p95 |", "|---|---|---|---|---|---|"]
     for p in plants:

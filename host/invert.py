@@ -52,10 +52,11 @@ NEAR_PA = 2500  # an on-time's samples tell a row this close to one of them, or 
 SPAN_PA = 7500  # them this far apart; a row interpolates other on-times from its neighbours in
 FAR_PA = 7500  # on-time, and past its first or last takes the nearest samples up to this far
 # The fast plan measures its rungs under 20 ms at SHORT_PRESSURES_PA only, 15 kPa apart (each
-# within SHORT_NEAR_PA): between two of them, the change a short pulse makes moves smoothly
-# with the start pressure, and the row's neighbours in on-time are milliseconds away, where the
-# change bends (zoo:3 at 35 kPa: 4.75 ms 3.06 kPa, then nothing told to 20 ms; along on-time
-# the row read a 5 kPa error as 7 ms, where 6 ms makes it, and small steps overshot by 1.7 kPa).
+# within SHORT_NEAR_PA): between two of them, a short pulse's share of the 20 ms rung's change
+# moves smoothly with the start pressure (forward_grid), and the row's neighbours in on-time are
+# milliseconds away, where the change bends (zoo:3 at 35 kPa: 4.75 ms 3.06 kPa, then nothing
+# told to 20 ms; along on-time the row read a 5 kPa error as 7 ms, where 6 ms makes it, and
+# small steps overshot by 1.7 kPa).
 SHORT_SPAN_PA = max(np.diff(SHORT_PRESSURES_PA)) + 2 * SHORT_NEAR_PA
 SECANT_PA = 2000  # a slope to extrapolate along spans at least this much (noise stays small)
 UNREACHABLE_PA = 65535
@@ -151,15 +152,36 @@ def forward_grid(samples, valve, p_axis=P_AXIS, pot=None):
     # A deflation is interpolated as the fraction it vents of the pressure above the floor
     # the valve vents to (the lowest settled end seen); a charge as the change itself.
     floor = min(s.p_after_pa for s in own) if own and valve == DISCHARGE else None
+
+    def across(p, d):
+        # The change along the rows, from an on-time's (start pressure, change) points.
+        if floor is None:
+            return extend(rows, p, d)
+        vented = np.minimum(extend(rows, p, d / np.maximum(p - floor, 500.0)), 1.0)
+        return vented * np.maximum(rows - floor, 0.0)
+
+    def points(t):
+        return _merge(sorted((s.p_before_pa, sign * s.dp_pa) for s in own if s.on_us == t))
+
+    # The shortest rung from T_MIN_US on is measured every 2.5 kPa (the plan's pressure cells), a
+    # shorter pulse at SHORT_PRESSURES_PA only: across those, its share of that rung's change is
+    # carried (the volume the actuator has at a pressure turns the same flow into the same share
+    # of pressure).  Across a soft wall's knee the share stays within 0.24-0.35 where the change
+    # moves 4x (held-out zoo:25's vents, 5 to 7.5 kPa; docs/lut-format.md).
+    base_t = times[times >= T_MIN_US]
+    base = across(*points(base_t[0])) if len(base_t) else None
     told = np.zeros(grid.shape, bool)  # the on-time's samples tell this row (else only FAR_PA away)
     for k, t in enumerate(times):
-        p, d = _merge(sorted((s.p_before_pa, sign * s.dp_pa) for s in own if s.on_us == t))
+        p, d = points(t)
         near = np.min(np.abs(rows[:, None] - p[None, :]), axis=1)
-        if floor is None:
-            est = extend(rows, p, d)
+        if base is not None and t < T_MIN_US:
+            b = np.interp(p, rows, base)
+            share = base * extend(rows, p, d / np.maximum(b, SHORT_MOVE_PA))
+            # where the 20 ms pulse moves further than a row's neighbours tell (SPAN_PA), its
+            # change is no longer the wall's there (paper-0.9's charges cross a knee at 40 kPa)
+            est = np.where(base <= SPAN_PA, share, across(p, d))
         else:
-            vented = np.minimum(extend(rows, p, d / np.maximum(p - floor, 500.0)), 1.0)
-            est = vented * np.maximum(rows - floor, 0.0)
+            est = across(p, d)
         # A long pulse's samples carry along the time potential (host/potential.py), down to
         # VENT_END_PA: a deflation that ended nearer the floor left the trajectory it fitted.
         kept = potential.on_path(p, d, valve)

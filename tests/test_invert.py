@@ -222,6 +222,23 @@ def test_a_short_rung_tells_the_rows_between_the_plans_short_pressures():
     assert max(np.diff(SHORT_PRESSURES_PA)) > SPAN_PA
 
 
+def test_a_short_rung_goes_across_the_pressures_as_the_20_ms_rung_does():
+    # The 20 ms rung is measured every 2.5 kPa, a short one at SHORT_PRESSURES_PA only: between
+    # those, its change goes as the 20 ms rung's, across a wall's knee too (held-out zoo:25's
+    # vents: 0.88 kPa for 7 ms at 5 kPa and 0.20 at 7.5, a third of the 20 ms rung's at both).
+    def base(p):
+        return 3000.0 if p < 6000 else 800.0
+
+    full = [sample(CHARGE, 20000, p0, base(p0)) for p0 in range(0, 55001, 2500)]
+    short = [sample(CHARGE, 6000, p0, base(p0) / 3) for p0 in SHORT_PRESSURES_PA]
+    on, grid, _ = forward_grid(full + short, CHARGE)
+    k = list(on).index(6000)
+    rows = rows_pa()
+    for p in (2500, 5000, 7500, 8750):
+        g = np.flatnonzero(rows == p)[0]
+        assert abs(grid[g, k] - base(p) / 3) <= 0.05 * base(p) / 3, (p, grid[g, k])
+
+
 def test_a_fast_plan_measures_its_longest_rung_from_its_edge_first():
     # That sample decides whether the ladder must reach further; a full vent takes seconds.
     # Each rung the reach adds is measured from its edge's cell within a few experiments.

@@ -466,8 +466,11 @@ def held_out_section():
         "are not cut: held-out zoo:29 and zoo:20 fired a correction on the first estimate and another back, "
         "docs/controllers.md, \"Where a relaxation ends\"), so the creeps, and the steps' openings, here are "
         "not held out for those rules, and inverse-plus's close_lag_us (5 ms, chosen on the zoo above) was "
-        "checked here before it landed (docs/controllers.md, \"The lags\"); these check that what was "
-        "measured there carries over. The second set below is held out for all of them.")
+        "checked here before it landed (docs/controllers.md, \"The lags\"). A short pulse's share of the 20 ms "
+        "pulse's change, carried across the pressures (docs/lut-format.md), was found on zoo:25 on zoo:steps:4 "
+        "here and judged on the held-out pulses of all 45 plants' calibrations, so the steps' openings here are "
+        "not held out for it either. These check that what was measured there carries over. The second set "
+        "below is held out for all of them but the last.")
 
 
 def held_out_2_section():

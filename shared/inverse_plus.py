@@ -56,7 +56,8 @@
 #   AIM       a reference that moves while a table pulse runs re-times that pulse: the table's
 #             on-time from the reading the pulse started at to the reference as it is now (the
 #             table's own question), not a new pulse from a reading the valve has not yet moved;
-#             or it closes the pulse once the reading, run on to the close, is there, allowing
+#             or it closes the pulse once the reading, run on to the close, has been there for
+#             a rate's span (_RATE_US: one reading's noise, run on, passes it alone), allowing
 #             for the calibration's overshoot, by which a reading runs ahead of its settled end
 #             (the blob's overshoot_pct; a table that runs long).  On a reference that moves in
 #             rows (changes within _ROW_MS of the last, the same way) a pulse aims where the
@@ -300,6 +301,8 @@ class InversePlus(Windowed):
         self.cap_pa = self.ceiling_pa  # RESIDUAL closes a charge once the reading runs on past this ...
         self.floor_pa = 0  # ... and a discharge below this (0: no such bound)
         self.start_pa = self.close_pa = 0  # the reading a table pulse started from, and ran on to at its close
+        self.run_seen = False  # AIM: the run-on has passed the aim, since run_at
+        self.run_at = 0
         self.aim_pa = 0  # ... and where it was aimed (the table's settled end; AIM's re-timed one)
         self.watch_back = False  # the pulse under way is a table pulse: learn what it gives back
         self.residual_due = False  # RESIDUAL has yet to look at the last pulse's outcome
@@ -464,6 +467,7 @@ class InversePlus(Windowed):
         self.start_pa = p_pa
         self.aim_pa = p_pa + err
         self.watch_back = True
+        self.run_seen = False
         self.timer.start(now_us, valve, self._scaled(valve, on_us, p_pa, err), 0)
         self.pulse_valve = valve
         self.row_fired = self.is_row  # _short after it
@@ -1069,8 +1073,17 @@ class InversePlus(Windowed):
         if run >= there if charge else run <= there:
             if p_pa >= there if charge else p_pa <= there:
                 return False  # past it already: the step fires from the reading, as inverse's does
-            self._close_now(now_us, p_pa)
-            return True
+            # Run on from one reading and a 3 ms rate, the sensor's noise passes the aim by itself
+            # (zoo:21's 0.09 kPa sigma makes the run-on's 0.2 kPa at a 5 ms lag): it closes once
+            # the run-on has held there over a rate's span, so that two rates agree.
+            if not self.run_seen:
+                self.run_seen = True
+                self.run_at = now_us
+            if ticks_diff(now_us, self.run_at) >= _RATE_US:
+                self._close_now(now_us, p_pa)
+                return True
+        else:
+            self.run_seen = False
         on_us = self.lut.on_time_us(self.start_pa, err)
         if on_us <= 0:
             on_us = self._shortest(self.start_pa, err, 4)

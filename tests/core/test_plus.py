@@ -866,31 +866,51 @@ def test_aim_closes_at_a_moving_reference_without_the_overshoot_allowance():
     assert ctl.update(3 * TICK, 24200, 24030) != CHARGE  # past 24030 + 120, not past 24030 + 2015
 
 
-def test_a_row_within_the_close_lag_counts_the_run_on_of_the_valve_still_held():
-    # Rows of 10 Pa a ms; the reading rises 333 kPa/s, so AIM closes the charge once its run-on
-    # over the 7 ms close lag (2.3 kPa) reaches the rows' lead.  A real armature holds through
-    # that lag: a row in it asks from where the run-on ends, not from the reading.
-    ctl = plus(RESIDUAL | AIM, **LAGS)
-    lut = ctl.lut
+def _run_on_close(ctl):
+    # Rows of 10 Pa a ms; from tick 3 the reading rises 333 kPa/s, so its run-on over the 7 ms
+    # close lag (2.3 kPa) passes the rows' lead, and holds there over the 3 ms rate's span: AIM
+    # closes the charge at tick 6, the reading at 22 kPa.
     for k in range(3):
         assert ctl.update(k * TICK, 20000, 22000 + 10 * k) == CHARGE
-    assert ctl.update(3 * TICK, 21000, 22030) == 0
-    assert ctl.close_pa > 23000
-    # The reading lags 1.2 kPa behind the next rows, but the run-on passes them: no charge
+    for k in range(3, 6):
+        assert ctl.update(k * TICK, 21000 + 333 * (k - 3), 22000 + 10 * k) == CHARGE, k
+    assert ctl.update(6 * TICK, 22000, 22060) == 0
+    assert ctl.close_pa > 24000
+
+
+def test_a_row_within_the_close_lag_counts_the_run_on_of_the_valve_still_held():
+    # A real armature holds through the close lag: a row in it asks from where the run-on ends,
+    # not from the reading.
+    ctl = plus(RESIDUAL | AIM, **LAGS)
+    lut = ctl.lut
+    _run_on_close(ctl)
+    # The reading lags 1.1 kPa behind the next rows, but the run-on passes them: no charge
     # (it would flow on) and no discharge (it would fight the charge still flowing) ...
-    for k in range(4, 10):
+    for k in range(7, 13):
         assert ctl.update(k * TICK, 21000, 22000 + 10 * k) == 0, k
     # ... until the armature has let go: then the rows fire from the reading again.
-    assert ctl.update(10 * TICK, 21000, 22100) == CHARGE
+    assert ctl.update(13 * TICK, 21000, 22130) == CHARGE
     # A row that outruns the run-on fires within the lag, from where the run-on ends: shorter
     # than the reading would ask for, and aimed without the open lag.
     ctl = plus(RESIDUAL | AIM, **LAGS)
+    _run_on_close(ctl)
+    assert ctl.update(7 * TICK, 22000, 26000) == CHARGE
+    assert 0 < ctl.timer.on_us < lut.on_time_us(22000, 26000 - 22000)
+    assert ctl.timer.on_us == lut.on_time_us(ctl.close_pa, 26000 + ctl.row_slope * 7 // 1000 - ctl.close_pa)
+
+
+def test_one_noisy_reading_run_on_past_the_aim_does_not_close_the_pulse():
+    # One reading 1 kPa high gives the 3 ms rate 333 kPa/s, and its run-on passes the rows' lead;
+    # the next readings are back where they were, and the charge runs on, re-timed.  Closed on
+    # that one reading, zoo:21 (a sensor sigma of 0.09 kPa) closed its chirp's pulses 5 ms at a
+    # time while the reference outran the valve (docs/controllers.md).
+    ctl = plus(RESIDUAL | AIM, **LAGS)
     for k in range(3):
-        ctl.update(k * TICK, 20000, 22000 + 10 * k)
-    ctl.update(3 * TICK, 21000, 22030)
-    assert ctl.update(4 * TICK, 21000, 25000) == CHARGE
-    assert 0 < ctl.timer.on_us < lut.on_time_us(21000, 25000 - 21000)
-    assert ctl.timer.on_us == lut.on_time_us(ctl.close_pa, 25000 + ctl.row_slope * 7 // 1000 - ctl.close_pa)
+        assert ctl.update(k * TICK, 20000, 22000 + 10 * k) == CHARGE
+    assert ctl.update(3 * TICK, 21000, 22030) == CHARGE
+    for k in range(4, 12):
+        assert ctl.update(k * TICK, 20000 + 10 * k, 22000 + 10 * k) == CHARGE, k
+    assert ctl.timer.started == 0 and ctl.timer.state == PULSE
 
 
 def test_a_row_within_the_close_lag_counts_a_table_pulse_from_where_it_was_aimed():

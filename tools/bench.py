@@ -469,8 +469,10 @@ def held_out_section():
         "checked here before it landed (docs/controllers.md, \"The lags\"). A short pulse's share of the 20 ms "
         "pulse's change, carried across the pressures (docs/lut-format.md), was found on zoo:25 on zoo:steps:4 "
         "here and judged on the held-out pulses of all 45 plants' calibrations, so the steps' openings here are "
-        "not held out for it either. These check that what was measured there carries over. The second set "
-        "below is held out for all of them but the last.")
+        "not held out for it either; nor are the chirps for the rule that an aimed pulse's close on its run-on "
+        "waits for a second rate (docs/controllers.md), found on zoo:21 on zoo:chirp:4 here. These check that "
+        "what was measured there carries over. The second set below is held out for all of them but the "
+        "short pulses' share.")
 
 
 def held_out_2_section():

@@ -1074,7 +1074,7 @@ class InversePlus(Windowed):
             if p_pa >= there if charge else p_pa <= there:
                 return False  # past it already: the step fires from the reading, as inverse's does
             # Run on from one reading and a 3 ms rate, the sensor's noise passes the aim by itself
-            # (zoo:21's 0.09 kPa sigma makes the run-on's 0.2 kPa at a 5 ms lag): it closes once
+            # (zoo:21's 0.09 kPa sigma gives the run-on 0.28 kPa at a 5 ms lag): it closes once
             # the run-on has held there over a rate's span, so that two rates agree.
             if not self.run_seen:
                 self.run_seen = True
